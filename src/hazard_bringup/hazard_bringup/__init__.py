@@ -1,0 +1,1 @@
+"""hazard_bringup: ``hazard run`` starts the node graph and reports the paper study."""

@@ -1,0 +1,118 @@
+"""Start, watch and stop the three node processes of one run.
+
+:class:`NodeGraph` finds each node's executable where ``ros2 run`` looks (``lib/<pkg>/<exe>``
+under the colcon/ament prefixes), starts it as its own process group on the given ROS domain,
+and reports the first one that exits while the run is supposed to be going. :meth:`stop`
+forwards SIGINT, waits, then escalates to SIGTERM and SIGKILL, so nothing is left behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+NODES: tuple[tuple[str, str, str], ...] = (
+    ("plant", "hazard_plant", "plant"),
+    ("observer", "hazard_observer", "observer"),
+    ("guidance", "hazard_guidance", "guidance"),
+)
+
+
+class GraphError(RuntimeError):
+    """A node could not be found or started, or died during the run."""
+
+
+def find_executable(package: str, executable: str) -> Path:
+    """``lib/<package>/<executable>`` under COLCON_PREFIX_PATH / AMENT_PREFIX_PATH entries."""
+    prefixes: list[Path] = []
+    for var in ("COLCON_PREFIX_PATH", "AMENT_PREFIX_PATH"):
+        prefixes += [Path(p) for p in os.environ.get(var, "").split(os.pathsep) if p]
+    here = Path(__file__).resolve()
+    for parent in here.parents:  # an isolated colcon install next to this package
+        if (parent / package / "lib" / package).is_dir():
+            prefixes.append(parent)
+    for prefix in prefixes:
+        for cand in (prefix / package / "lib" / package / executable,
+                     prefix / "lib" / package / executable):
+            if cand.is_file() and os.access(cand, os.X_OK):
+                return cand
+    raise GraphError(f"cannot find executable '{executable}' of package '{package}': build the "
+                     "workspace (colcon build) and source install/setup.bash")
+
+
+def describe_exit(code: int) -> str:
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit code {code}"
+
+
+@dataclass
+class NodeProcess:
+    name: str
+    popen: subprocess.Popen[bytes]
+    log: Path
+
+
+class NodeGraph:
+    """The plant, observer and guidance processes of one run."""
+
+    def __init__(self, params: Mapping[str, Sequence[str]], env: Mapping[str, str],
+                 log_dir: Path) -> None:
+        self.params = params
+        self.env = dict(env)
+        self.log_dir = log_dir
+        self.procs: list[NodeProcess] = []
+        self.started_at = 0.0
+
+    def start(self) -> None:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.started_at = time.monotonic()
+        for name, pkg, exe in NODES:
+            path = find_executable(pkg, exe)
+            log = self.log_dir / f"{name}.log"
+            cmd = [str(path), "--ros-args", *self.params.get(name, ())]
+            with open(log, "wb") as fh:
+                popen = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=self.env,
+                                         stdin=subprocess.DEVNULL, start_new_session=True)
+            self.procs.append(NodeProcess(name, popen, log))
+
+    def failed(self) -> NodeProcess | None:
+        """The first node that has exited (any code: they are meant to run until stopped)."""
+        for p in self.procs:
+            if p.popen.poll() is not None:
+                return p
+        return None
+
+    def pids(self) -> dict[str, int]:
+        return {p.name: p.popen.pid for p in self.procs}
+
+    def stop(self, timeout: float = 5.0) -> dict[str, int]:
+        """SIGINT every node, wait up to ``timeout`` s, then SIGTERM, then SIGKILL."""
+        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0),
+                          (signal.SIGKILL, 2.0)):
+            alive = [p for p in self.procs if p.popen.poll() is None]
+            if not alive:
+                break
+            for p in alive:
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(p.popen.pid, sig)
+            deadline = time.monotonic() + wait
+            for p in alive:
+                with contextlib.suppress(subprocess.TimeoutExpired):
+                    p.popen.wait(max(0.0, deadline - time.monotonic()))
+        return {p.name: p.popen.returncode for p in self.procs}
+
+    def tail(self, name: str, lines: int = 5) -> str:
+        for p in self.procs:
+            if p.name == name and p.log.exists():
+                return "\n".join(p.log.read_text(errors="replace").splitlines()[-lines:])
+        return ""

@@ -1,0 +1,424 @@
+"""Galerkin discretization with tensor-product linear splines (bilinear elements).
+
+Conventions (used everywhere, and by the field messages):
+
+* nodes ``(i, j)`` at ``(x_i, y_j) = (i hx, j hy)``, ``i = 0..nx``, ``j = 0..ny``; a *full* nodal
+  array has shape ``(nx + 1, ny + 1)`` indexed ``[i, j]`` and holds zeros on Dirichlet sides;
+* the unknowns (*dofs*) are the nodes not on a Dirichlet side. Dirichlet sides remove whole rows
+  or columns of nodes, so the free set is a tensor product ``free_x x free_y`` and dof
+  ``a * len(free_y) + b`` is node ``(free_x[a], free_y[b])``: every 2D matrix of a separable
+  problem is a sum of Kronecker products of 1D matrices;
+* a point on an interior element edge belongs to the element on its right / above (half-open
+  cells), the last row / column of elements is closed. The gradient of a bilinear field jumps
+  across element edges, so this rule decides which side's gradient a sensor on an edge sees.
+
+The semi-discrete model is ``M u' = -A u + g(t)`` (:class:`Discretization`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from hazard_core.arraytypes import FloatArray, IntArray
+from hazard_core.expr import Expr
+from hazard_core.scenario import Scenario
+
+Coefficient = Callable[[FloatArray, FloatArray], FloatArray]
+
+
+def gauss_legendre(n: int) -> tuple[FloatArray, FloatArray]:
+    """Gauss-Legendre points and weights on [0, 1] (exact for degree 2n - 1)."""
+    g, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (g + 1.0), 0.5 * w
+
+
+@dataclass(frozen=True)
+class Stencil:
+    """A linear functional on the dofs: ``value = weights @ u[dofs]``."""
+
+    dofs: IntArray
+    weights: FloatArray
+
+    def apply(self, u: FloatArray) -> float:
+        return float(self.weights @ u[self.dofs])
+
+
+class TensorMesh:
+    """A uniform nx x ny mesh of [0, lx] x [0, ly] with some sides Dirichlet."""
+
+    def __init__(self, lx: float, ly: float, nx: int, ny: int,
+                 dirichlet: frozenset[str] = frozenset(("left", "right", "bottom", "top"))) -> None:
+        if nx < 2 or ny < 2:
+            raise ValueError(f"mesh needs nx, ny >= 2 elements, got nx={nx}, ny={ny}")
+        self.lx, self.ly, self.nx, self.ny = float(lx), float(ly), int(nx), int(ny)
+        self.hx, self.hy = self.lx / nx, self.ly / ny
+        self.x_nodes: FloatArray = np.linspace(0.0, self.lx, nx + 1)
+        self.y_nodes: FloatArray = np.linspace(0.0, self.ly, ny + 1)
+        self.dirichlet = dirichlet
+        self.free_x: IntArray = np.arange(1 if "left" in dirichlet else 0,
+                                          nx if "right" in dirichlet else nx + 1)
+        self.free_y: IntArray = np.arange(1 if "bottom" in dirichlet else 0,
+                                          ny if "top" in dirichlet else ny + 1)
+        self.n_dofs = len(self.free_x) * len(self.free_y)
+        node_to_dof = -np.ones((nx + 1, ny + 1), dtype=np.int64)
+        node_to_dof[np.ix_(self.free_x, self.free_y)] = np.arange(self.n_dofs).reshape(
+            len(self.free_x), len(self.free_y))
+        self.node_to_dof: IntArray = node_to_dof
+        self._fx0, self._fy0 = int(self.free_x[0]), int(self.free_y[0])
+        self.full_shape = (nx + 1, ny + 1)
+
+    # ----------------------------------------------------------------- full <-> dofs
+    def to_full(self, u: FloatArray) -> FloatArray:
+        """Dof vector (n_dofs,) -> full nodal array (nx+1, ny+1), zeros on Dirichlet sides."""
+        full = np.zeros(self.full_shape)
+        full[self._fx0:self._fx0 + len(self.free_x), self._fy0:self._fy0 + len(self.free_y)] = \
+            u.reshape(len(self.free_x), len(self.free_y))
+        return full
+
+    def from_full(self, full: FloatArray) -> FloatArray:
+        """Full nodal array -> dof vector (drops Dirichlet nodes)."""
+        if full.shape != self.full_shape:
+            raise ValueError(f"field has shape {full.shape}, mesh needs {self.full_shape}")
+        return np.ascontiguousarray(
+            full[self._fx0:self._fx0 + len(self.free_x),
+                 self._fy0:self._fy0 + len(self.free_y)]).reshape(-1)
+
+    def interpolate(self, f: Expr) -> FloatArray:
+        """Nodal interpolant of an expression of (x, y), as a dof vector."""
+        X, Y = np.meshgrid(self.x_nodes[self.free_x], self.y_nodes[self.free_y], indexing="ij")
+        return f(x=X, y=Y, lx=self.lx, ly=self.ly).reshape(-1)
+
+    # ----------------------------------------------------------------- point evaluation
+    def locate(self, x: float, y: float) -> tuple[int, int, float, float]:
+        """Element ``(ex, ey)`` holding the point and local coordinates ``(s, r)`` in [0, 1]."""
+        if not (0.0 <= x <= self.lx and 0.0 <= y <= self.ly) or math.isnan(x + y):
+            raise ValueError(f"point ({x}, {y}) is outside [0, {self.lx}] x [0, {self.ly}]")
+        ex = min(int(x / self.hx), self.nx - 1)
+        ey = min(int(y / self.hy), self.ny - 1)
+        return ex, ey, x / self.hx - ex, y / self.hy - ey
+
+    def _corners(self, ex: int, ey: int) -> tuple[int, int, int, int]:
+        c = self.ny + 1
+        n00 = ex * c + ey
+        return n00, n00 + c, n00 + 1, n00 + c + 1  # (ex,ey) (ex+1,ey) (ex,ey+1) (ex+1,ey+1)
+
+    def value_at(self, full: FloatArray, x: float, y: float) -> float:
+        """Value of the bilinear field ``full`` at (x, y) (the Dirac sensor, eq. (4))."""
+        ex, ey, s, r = self.locate(x, y)
+        f = full.reshape(-1)
+        a, b, c, d = self._corners(ex, ey)
+        return float((1 - s) * (1 - r) * f[a] + s * (1 - r) * f[b]
+                     + (1 - s) * r * f[c] + s * r * f[d])
+
+    def gradient_at(self, full: FloatArray, x: float, y: float) -> tuple[float, float]:
+        """Gradient (d/dx, d/dy) of the bilinear field ``full`` at (x, y), element rule above."""
+        ex, ey, s, r = self.locate(x, y)
+        f = full.reshape(-1)
+        a, b, c, d = self._corners(ex, ey)
+        gx = ((1 - r) * (f[b] - f[a]) + r * (f[d] - f[c])) / self.hx
+        gy = ((1 - s) * (f[c] - f[a]) + s * (f[d] - f[b])) / self.hy
+        return float(gx), float(gy)
+
+    def smoothed_gradient_at(self, full: FloatArray, x: float, y: float) -> tuple[float, float]:
+        """Recovered (continuous) gradient: nodal gradients by central differences (the mean of
+        the adjacent elements' edge gradients; one-sided on the boundary), interpolated
+        bilinearly. Removes the jump of the element gradient across edges."""
+        ex, ey, s, r = self.locate(x, y)
+        i0, i1 = max(ex - 1, 0), min(ex + 3, self.nx + 1)
+        j0, j1 = max(ey - 1, 0), min(ey + 3, self.ny + 1)
+        patch = full[i0:i1, j0:j1]
+        gx_p = np.gradient(patch, self.x_nodes[i0:i1], axis=0)
+        gy_p = np.gradient(patch, self.y_nodes[j0:j1], axis=1)
+        a, b = ex - i0, ey - j0
+        w = np.array([[(1 - s) * (1 - r), (1 - s) * r], [s * (1 - r), s * r]])
+        return (float(np.sum(w * gx_p[a:a + 2, b:b + 2])),
+                float(np.sum(w * gy_p[a:a + 2, b:b + 2])))
+
+    def point_stencil(self, x: float, y: float) -> Stencil:
+        """Dirac functional u -> u(x, y) on the dofs (Dirichlet corners drop out)."""
+        ex, ey, s, r = self.locate(x, y)
+        nodes = np.array(self._corners(ex, ey))
+        w = np.array([(1 - s) * (1 - r), s * (1 - r), (1 - s) * r, s * r])
+        dofs = self.node_to_dof.reshape(-1)[nodes]
+        keep = (dofs >= 0) & (w != 0.0)
+        return Stencil(dofs[keep], w[keep])
+
+    def gaussian_stencil(self, x: float, y: float, sigma: float, quadrature: int) -> Stencil:
+        """Kernel functional u -> integral of G_sigma(. - (x, y)) u over the domain (eq. (3)).
+
+        G is the unit-mass 2D Gaussian of standard deviation ``sigma`` (m), truncated at 4 sigma
+        and by the domain (a kernel near a wall loses the mass outside it). Integrated by Gauss
+        quadrature on every element the support touches, with at least ~3 points per sigma.
+        """
+        self.locate(x, y)
+        rad = 4.0 * sigma
+        ex0, ex1 = max(int((x - rad) / self.hx), 0), min(int((x + rad) / self.hx), self.nx - 1)
+        ey0, ey1 = max(int((y - rad) / self.hy), 0), min(int((y + rad) / self.hy), self.ny - 1)
+        nq = max(quadrature, min(12, math.ceil(3.0 * max(self.hx, self.hy) / sigma)))
+        g, wq = gauss_legendre(nq)
+        exs = np.arange(ex0, ex1 + 1)
+        eys = np.arange(ey0, ey1 + 1)
+        xq = (exs[:, None] + g[None, :]) * self.hx  # (Ex, q)
+        yq = (eys[:, None] + g[None, :]) * self.hy
+        kx = np.exp(-0.5 * ((xq - x) / sigma) ** 2) / (math.sqrt(2 * math.pi) * sigma)
+        ky = np.exp(-0.5 * ((yq - y) / sigma) ** 2) / (math.sqrt(2 * math.pi) * sigma)
+        N = np.stack([1.0 - g, g])  # (2, q)
+        # separable: integral over element of kx(x) ky(y) Nx_a(x) Ny_b(y)
+        ix = np.einsum("eq,aq,q->ea", kx, N, wq) * self.hx  # (Ex, 2)
+        iy = np.einsum("eq,bq,q->eb", ky, N, wq) * self.hy  # (Ey, 2)
+        # scatter to 1D node integrals, then the 2D tensor product
+        px = np.zeros(self.nx + 1)
+        np.add.at(px, exs, ix[:, 0])
+        np.add.at(px, exs + 1, ix[:, 1])
+        py = np.zeros(self.ny + 1)
+        np.add.at(py, eys, iy[:, 0])
+        np.add.at(py, eys + 1, iy[:, 1])
+        W = np.outer(px, py)
+        dofs = self.node_to_dof
+        mask = (dofs >= 0) & (W > 0.0)
+        return Stencil(dofs[mask], W[mask])
+
+    def l2_norm(self, u: FloatArray, M: sp.spmatrix) -> float:
+        return math.sqrt(max(float(u @ (M @ u)), 0.0))
+
+
+# --------------------------------------------------------------------------- 1D assembly
+
+
+def _assemble_1d(nodes: FloatArray, coef: Coefficient | None, kind: str, nq: int,
+                 y_fixed: float = 0.0) -> sp.csr_matrix:
+    """1D matrices on the full node set: ``mass`` (int c N_i N_j), ``stiff`` (int c N_i' N_j'),
+    ``conv`` (int c N_i N_j'). ``coef`` is evaluated at (x_q, y_fixed)."""
+    n_el = len(nodes) - 1
+    h = nodes[1] - nodes[0]
+    g, w = gauss_legendre(nq)
+    xq = nodes[:-1, None] + g[None, :] * h  # (E, q)
+    c = np.ones_like(xq) if coef is None else coef(xq, np.full_like(xq, y_fixed))
+    N = np.stack([1.0 - g, g])  # (2, q)
+    D = np.array([-1.0, 1.0])[:, None] / h * np.ones_like(g)[None, :]
+    if kind == "mass":
+        loc = np.einsum("eq,aq,bq,q->eab", c, N, N, w) * h
+    elif kind == "stiff":
+        loc = np.einsum("eq,aq,bq,q->eab", c, D, D, w) * h
+    elif kind == "conv":
+        loc = np.einsum("eq,aq,bq,q->eab", c, N, D, w) * h
+    else:
+        raise ValueError(kind)
+    e = np.arange(n_el)
+    rows = (e[:, None, None] + np.array([0, 1])[None, :, None]) * np.ones((1, 1, 2), dtype=int)
+    cols = (e[:, None, None] + np.array([0, 1])[None, None, :]) * np.ones((1, 2, 1), dtype=int)
+    return sp.csr_matrix((loc.ravel(), (rows.ravel(), cols.ravel())), shape=(n_el + 1, n_el + 1))
+
+
+def _load_1d(nodes: FloatArray, coef: Coefficient, nq: int) -> FloatArray:
+    n_el = len(nodes) - 1
+    h = nodes[1] - nodes[0]
+    g, w = gauss_legendre(nq)
+    xq = nodes[:-1, None] + g[None, :] * h
+    c = coef(xq, xq)
+    N = np.stack([1.0 - g, g])
+    loc = np.einsum("eq,aq,q->ea", c, N, w) * h
+    out = np.zeros(n_el + 1)
+    np.add.at(out, np.arange(n_el), loc[:, 0])
+    np.add.at(out, np.arange(n_el) + 1, loc[:, 1])
+    return out
+
+
+# --------------------------------------------------------------------------- 2D assembly
+
+
+def assemble_2d_general(mesh: TensorMesh, *, diffusion_x: Coefficient, diffusion_y: Coefficient,
+                        advection_x: Coefficient, advection_y: Coefficient,
+                        reaction: Coefficient, nq: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """Mass ``M`` and operator ``A`` (volume terms only) by 2D Gauss quadrature on every
+    element, for coefficients of (x, y) that need not be separable. Returns dof matrices."""
+    g, w = gauss_legendre(nq)
+    N = np.stack([1.0 - g, g])
+    D = np.array([-1.0, 1.0])[:, None] * np.ones_like(g)[None, :]
+    exg, eyg = np.meshgrid(np.arange(mesh.nx), np.arange(mesh.ny), indexing="ij")
+    ex, ey = exg.reshape(-1), eyg.reshape(-1)
+    X = (ex[:, None, None] + g[None, :, None]) * mesh.hx + 0 * g[None, None, :]
+    Y = (ey[:, None, None] + g[None, None, :]) * mesh.hy + 0 * g[None, :, None]
+    W = np.outer(w, w)[None] * mesh.hx * mesh.hy
+    dx, dy = diffusion_x(X, Y) * W, diffusion_y(X, Y) * W
+    ax, ay, rr = advection_x(X, Y) * W, advection_y(X, Y) * W, reaction(X, Y) * W
+    one = W * np.ones_like(X)
+    # local basis (a, b) -> value N[a](gx) N[b](gy); derivatives with 1/h.
+    Dx, Dy = D / mesh.hx, D / mesh.hy
+    mass = np.einsum("eij,ai,bj,ci,dj->eabcd", one, N, N, N, N)
+    stiff = (np.einsum("eij,ai,bj,ci,dj->eabcd", dx, Dx, N, Dx, N)
+             + np.einsum("eij,ai,bj,ci,dj->eabcd", dy, N, Dy, N, Dy))
+    adv = (np.einsum("eij,ai,bj,ci,dj->eabcd", ax, N, N, Dx, N)
+           + np.einsum("eij,ai,bj,ci,dj->eabcd", ay, N, N, N, Dy))
+    react = np.einsum("eij,ai,bj,ci,dj->eabcd", rr, N, N, N, N)
+    c = mesh.ny + 1
+    local = np.array([[0, 1], [c, c + 1]])  # node offset of local (a, b)
+    nodes = (ex * c + ey)[:, None, None] + local[None]  # (E, 2, 2)
+    dof = mesh.node_to_dof.reshape(-1)[nodes].reshape(len(ex), 4)
+    rows = np.repeat(dof[:, :, None], 4, axis=2)
+    cols = np.repeat(dof[:, None, :], 4, axis=1)
+    keep = (rows >= 0) & (cols >= 0)
+    n = mesh.n_dofs
+
+    def build(loc: FloatArray) -> sp.csr_matrix:
+        vals = loc.reshape(len(ex), 4, 4)
+        return sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
+
+    M = build(mass)
+    A = build(stiff) - build(adv) + build(react)
+    return M, A
+
+
+def load_2d(mesh: TensorMesh, coef: Coefficient, nq: int) -> FloatArray:
+    """Load vector ``int b(x, y) phi_i`` by 2D Gauss quadrature, on the dofs."""
+    g, w = gauss_legendre(nq)
+    N = np.stack([1.0 - g, g])
+    exg, eyg = np.meshgrid(np.arange(mesh.nx), np.arange(mesh.ny), indexing="ij")
+    ex, ey = exg.reshape(-1), eyg.reshape(-1)
+    X = (ex[:, None, None] + g[None, :, None]) * mesh.hx + 0 * g[None, None, :]
+    Y = (ey[:, None, None] + g[None, None, :]) * mesh.hy + 0 * g[None, :, None]
+    W = np.outer(w, w)[None] * mesh.hx * mesh.hy
+    loc = np.einsum("eij,ai,bj->eab", coef(X, Y) * W, N, N)
+    c = mesh.ny + 1
+    local = np.array([[0, 1], [c, c + 1]])
+    nodes = (ex * c + ey)[:, None, None] + local[None]
+    full = np.zeros((mesh.nx + 1) * (mesh.ny + 1))
+    np.add.at(full, nodes.ravel(), loc.ravel())
+    return mesh.from_full(full.reshape(mesh.full_shape))
+
+
+# --------------------------------------------------------------------------- the model
+
+
+def _coef(e: Expr, lx: float, ly: float) -> Coefficient:
+    def f(x: FloatArray, y: FloatArray) -> FloatArray:
+        return e(x=x, y=y, lx=lx, ly=ly)
+    return f
+
+
+@dataclass(frozen=True)
+class BoundaryLoad:
+    """``vector * f(t)``: a Robin side's contribution to g(t)."""
+
+    vector: npt.NDArray[np.floating[Any]]
+    signal: Expr
+
+
+class Discretization:
+    """The Galerkin model ``M u' = -A u + g(t)`` of a scenario's PDE (eq. (1) / Section VI).
+
+    ``M`` is the mass matrix, ``A`` collects diffusion, advection, reaction and Robin terms,
+    ``g(t) = f(t) F + sum_sides f_side(t) F_side``. ``separable`` tells whether the volume
+    terms were assembled as Kronecker products of 1D matrices (coefficients ``diffusion_x(x)``,
+    ``diffusion_y(y)`` and constant advection and reaction) or by 2D quadrature.
+    """
+
+    def __init__(self, scenario: Scenario, *, force_general: bool = False) -> None:
+        self.scenario = scenario
+        dom, msh, pde = scenario.domain, scenario.mesh, scenario.pde
+        lx, ly = dom.lx, dom.ly
+        dirichlet = frozenset(s for s, b in scenario.boundary.items() if b.kind == "dirichlet")
+        mesh = TensorMesh(lx, ly, msh.nx, msh.ny, dirichlet)
+        self.mesh = mesh
+        nq = msh.quadrature
+        fx, fy = mesh.free_x, mesh.free_y
+
+        def restrict(m: sp.csr_matrix, idx: IntArray) -> sp.csr_matrix:
+            return m[idx][:, idx].tocsr()
+
+        Mx = restrict(_assemble_1d(mesh.x_nodes, None, "mass", nq), fx)
+        My = restrict(_assemble_1d(mesh.y_nodes, None, "mass", nq), fy)
+        self.separable = (not force_general and pde.diffusion_x.variables <= {"x"}
+                          and pde.diffusion_y.variables <= {"y"}
+                          and pde.advection_x.is_constant and pde.advection_y.is_constant
+                          and pde.reaction.is_constant)
+        if self.separable:
+            Kx = restrict(_assemble_1d(mesh.x_nodes, _coef(pde.diffusion_x, lx, ly), "stiff", nq),
+                          fx)
+            Ky = restrict(_assemble_1d(mesh.y_nodes, lambda y, _x: pde.diffusion_y(
+                x=_x, y=y, lx=lx, ly=ly), "stiff", nq), fy)
+            Cx = restrict(_assemble_1d(mesh.x_nodes, None, "conv", nq), fx)
+            Cy = restrict(_assemble_1d(mesh.y_nodes, None, "conv", nq), fy)
+            ax, ay = pde.advection_x.scalar(), pde.advection_y.scalar()
+            r = pde.reaction.scalar()
+            M = sp.kron(Mx, My, format="csr")
+            A = (sp.kron(Kx, My) + sp.kron(Mx, Ky) - ax * sp.kron(Cx, My)
+                 - ay * sp.kron(Mx, Cy) + r * M)
+        else:
+            M, A = assemble_2d_general(
+                mesh, diffusion_x=_coef(pde.diffusion_x, lx, ly),
+                diffusion_y=_coef(pde.diffusion_y, lx, ly),
+                advection_x=_coef(pde.advection_x, lx, ly),
+                advection_y=_coef(pde.advection_y, lx, ly),
+                reaction=_coef(pde.reaction, lx, ly), nq=nq)
+        loads: list[BoundaryLoad] = []
+        ix = np.zeros(len(fx))
+        iy = np.zeros(len(fy))
+        for side, spec in scenario.boundary.items():
+            if spec.kind != "robin":
+                continue
+            if side in ("top", "bottom"):
+                yb = ly if side == "top" else 0.0
+                dn = pde.diffusion_y
+
+                def wc(x: FloatArray, _y: FloatArray, c: Expr = spec.c, yb: float = yb,
+                       dn: Expr = dn) -> FloatArray:
+                    return dn(x=x, y=yb, lx=lx, ly=ly) * c(x=x, lx=lx, ly=ly)
+
+                def wb(x: FloatArray, _y: FloatArray, b: Expr = spec.b, yb: float = yb,
+                       dn: Expr = dn) -> FloatArray:
+                    return dn(x=x, y=yb, lx=lx, ly=ly) * b(x=x, lx=lx, ly=ly)
+
+                R1 = restrict(_assemble_1d(mesh.x_nodes, wc, "mass", nq), fx)
+                e = iy.copy()
+                e[-1 if side == "top" else 0] = 1.0
+                A = A - sp.kron(R1, sp.csr_matrix(np.outer(e, e)))
+                loads.append(BoundaryLoad(np.kron(_load_1d(mesh.x_nodes, wb, nq)[fx], e),
+                                          spec.f))
+            else:
+                xb = lx if side == "right" else 0.0
+                dn = pde.diffusion_x
+
+                def wc2(y: FloatArray, _x: FloatArray, c: Expr = spec.c, xb: float = xb,
+                        dn: Expr = dn) -> FloatArray:
+                    return dn(x=xb, y=y, lx=lx, ly=ly) * c(y=y, lx=lx, ly=ly)
+
+                def wb2(y: FloatArray, _x: FloatArray, b: Expr = spec.b, xb: float = xb,
+                        dn: Expr = dn) -> FloatArray:
+                    return dn(x=xb, y=y, lx=lx, ly=ly) * b(y=y, lx=lx, ly=ly)
+
+                R1 = restrict(_assemble_1d(mesh.y_nodes, wc2, "mass", nq), fy)
+                e = ix.copy()
+                e[-1 if side == "right" else 0] = 1.0
+                A = A - sp.kron(sp.csr_matrix(np.outer(e, e)), R1)
+                loads.append(BoundaryLoad(np.kron(e, _load_1d(mesh.y_nodes, wb2, nq)[fy]),
+                                          spec.f))
+        self.M: sp.csr_matrix = sp.csr_matrix(M)
+        self.A: sp.csr_matrix = sp.csr_matrix(A)
+        self.M.sum_duplicates()
+        self.A.sum_duplicates()
+        self.F: FloatArray = load_2d(mesh, _coef(pde.source_b, lx, ly), nq)
+        self.source_f = pde.source_f
+        self.boundary_loads = tuple(loads)
+        self.u0: FloatArray = mesh.interpolate(pde.initial)
+        self.n = mesh.n_dofs
+
+    def load(self, t: float, *, source: bool = True) -> FloatArray:
+        """g(t): the source (unless ``source`` is False) and the Robin sides' data at t (s)."""
+        lx, ly = self.mesh.lx, self.mesh.ly
+        g = (self.source_f.scalar(t=t, lx=lx, ly=ly) * self.F if source
+             else np.zeros(self.n))
+        for bl in self.boundary_loads:
+            g = g + bl.signal.scalar(t=t, lx=lx, ly=ly) * bl.vector
+        return g
+
+    def l2_norm(self, u: FloatArray) -> float:
+        """||u||_L2(Omega) of a dof vector, with the FE mass matrix."""
+        return self.mesh.l2_norm(u, self.M)

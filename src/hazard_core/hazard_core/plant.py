@@ -1,0 +1,103 @@
+"""The plant: the true process, the vehicles and the sensors' physical readings.
+
+Each step the plant moves every vehicle under its held command, advances the true field
+``u`` one time step (the same Galerkin model and scheme the observer uses) and reads each
+sensor at its new pose. A sensor's exposure is physical, so the plant also runs the sensor's
+:class:`~hazard_core.mass.ExposureMeter`: once the accumulated mass reaches m_max the sensor
+is inoperative, its readings are NaN ("no reading") and its vehicle is commanded to stop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hazard_core.arraytypes import FloatArray
+from hazard_core.galerkin import Discretization, Stencil
+from hazard_core.mass import ExposureMeter
+from hazard_core.scenario import Scenario, SensorSpec
+from hazard_core.stepper import Integrator
+from hazard_core.vehicle import Vehicle
+
+
+def sensor_stencil(disc: Discretization, spec: SensorSpec, x: float, y: float) -> Stencil:
+    """The sensor's output functional at (x, y): Dirac (eq. (4)) or Gaussian kernel (eq. (3))."""
+    if spec.model == "gaussian":
+        return disc.mesh.gaussian_stencil(x, y, spec.sigma, disc.scenario.mesh.quadrature)
+    return disc.mesh.point_stencil(x, y)
+
+
+@dataclass(frozen=True)
+class Measurements:
+    """What the plant publishes at step k (t = k dt, s): poses (N, 2) m, velocities (N, 2) m/s
+    and readings (N,), NaN where a sensor is inoperative."""
+
+    k: int
+    t: float
+    positions: FloatArray
+    velocities: FloatArray
+    values: FloatArray
+
+
+class Plant:
+    """True process + vehicles + sensors for a scenario."""
+
+    def __init__(self, scenario: Scenario, disc: Discretization | None = None) -> None:
+        self.scenario = scenario
+        self.disc = disc or Discretization(scenario)
+        self.dt = scenario.time.dt
+        self.integrator = Integrator(self.disc.M, self.disc.A, self.dt, scenario.time.scheme)
+        self.integrator.reset(self.disc.u0, self.disc.load(0.0))
+        self.vehicles = [Vehicle(s, scenario.domain) for s in scenario.sensors]
+        self.meters = [ExposureMeter(s.guidance.m_max) for s in scenario.sensors]
+        self.k = 0
+        self._values = np.zeros(len(self.vehicles))
+        self._read()
+
+    @property
+    def t(self) -> float:
+        return self.k * self.dt
+
+    @property
+    def u(self) -> FloatArray:
+        """The true state on the dofs."""
+        return self.integrator.u
+
+    def field(self) -> FloatArray:
+        """The true field on the full node grid, shape (nx+1, ny+1)."""
+        return self.disc.mesh.to_full(self.integrator.u)
+
+    def alive(self) -> list[bool]:
+        return [m.alive for m in self.meters]
+
+    def _read(self) -> None:
+        t = self.t
+        for i, (veh, meter) in enumerate(zip(self.vehicles, self.meters, strict=True)):
+            if not meter.alive:
+                self._values[i] = np.nan
+                continue
+            x, y = veh.position
+            z = sensor_stencil(self.disc, veh.spec, float(x), float(y)).apply(self.integrator.u)
+            meter.update(t, z)
+            self._values[i] = z
+
+    def measurements(self) -> Measurements:
+        return Measurements(
+            self.k, self.t,
+            np.array([v.position for v in self.vehicles]),
+            np.array([v.velocity for v in self.vehicles]),
+            self._values.copy(),
+        )
+
+    def step(self, commands: FloatArray) -> None:
+        """Advance from t_k to t_{k+1} with the velocity commands (N, 2) m/s held over the step.
+
+        Inoperative sensors' vehicles get a zero command whatever is passed.
+        """
+        cmds = np.asarray(commands, dtype=np.float64).reshape(len(self.vehicles), 2)
+        for veh, meter, c in zip(self.vehicles, self.meters, cmds, strict=True):
+            veh.step(c if meter.alive else np.zeros(2), self.dt)
+        self.k += 1
+        self.integrator.advance(self.disc.load(self.t))
+        self._read()

@@ -1,0 +1,46 @@
+name: paper
+description: >-
+  Section VI of the paper: 2D advection-diffusion on the unit square with Dirichlet conditions
+  all round, one interior mobile Dirac sensor, observer gain 63, m_max = 5, m_thresh = 0.5 m_max,
+  eps = 0.2 m_max, over [0, 10] s.
+parameters:
+  source_amplitude: 20.0
+  source_x: 0.75
+  source_y: 0.3
+  source_width: 0.08
+  source_decay: 0.0
+domain: {lx: 1.0, ly: 1.0}
+mesh: {nx: 21, ny: 21, quadrature: 4}
+pde:
+  diffusion_x: "0.01*(1 + 0.3*sin(2*pi*x)*(sin(x**3)**3 + sin((lx - x)**3)**3))"
+  diffusion_y: "0.5*0.01*(1 + 0.3*sin(2*pi*y)*(sin(y**3)**3 + sin((ly - y)**3)**3))"
+  advection_x: 5.0
+  advection_y: -6.0
+  reaction: "0.01*((pi/lx)**2 + (pi/ly)**2)"
+  source_b: "source_amplitude*exp(-((x - source_x)**2 + (y - source_y)**2)/(2*source_width**2))"
+  source_f: "exp(-source_decay*t)"
+  initial: "sin(pi*x)*(2 + sin(2*pi*y))"
+boundary:
+  left: {type: dirichlet}
+  right: {type: dirichlet}
+  bottom: {type: dirichlet}
+  top: {type: dirichlet}
+time: {t_end: 10.0, dt: 0.01, scheme: bdf2}
+observer: {kappa_interior: 63.0, initial: 0.0, model_source: false}
+guidance:
+  policy: ternary
+  m_max: 5.0
+  m_thresh: 2.5
+  eps: 1.0
+  neutral: level_set
+  neutral_speed_factor: 0.2
+  direction: sign
+  gradient: element
+  mass_coupling: individual
+sensors:
+  sensor_0:
+    edge: interior
+    position: [0.5, 0.5]
+    vehicle: {model: kinematic, v_max: 0.3}
+rationale:
+  mesh.nx: "20 linear splines per direction after removing the Dirichlet nodes: 21 elements, 400 states"

@@ -1,0 +1,105 @@
+"""Topic names, frame ids, message type names and health modes: the names of the contract.
+
+All topic names are absolute (start with ``/``), so remapping is done with ROS remapping rules,
+not by editing code. Per-sensor names are built from a sensor name that must be a single ROS
+name token, ``[A-Za-z][A-Za-z0-9_]*`` (e.g. ``"s1"``, ``"uav_2"``).
+
+This module is pure Python: it imports neither ``rclpy`` nor any message package.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Final
+
+from hazard_msgs_py.exceptions import InvalidNameError
+
+__all__ = ["Frames", "Modes", "MsgTypes", "Topics", "validate_sensor_name"]
+
+_TOKEN_RULE: Final = "must match [A-Za-z][A-Za-z0-9_]* (a ROS name token)"
+_TOKEN_RE: Final = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+
+
+def validate_sensor_name(sensor: str) -> str:
+    """Return ``sensor`` unchanged if it is a valid sensor name.
+
+    Raises:
+        InvalidNameError (a ValueError): ``sensor`` is not a ``str`` or does not match
+            ``[A-Za-z][A-Za-z0-9_]*``; the message names the value and the rule.
+    """
+    if not isinstance(sensor, str):
+        raise InvalidNameError(sensor, f"must be a str, got {type(sensor).__name__}")
+    if _TOKEN_RE.fullmatch(sensor) is None:
+        raise InvalidNameError(sensor, _TOKEN_RULE)
+    return sensor
+
+
+class Frames:
+    """Frame ids (REP-105). All positions and velocities of the contract are in :attr:`MAP`."""
+
+    MAP: Final = "map"
+    """World frame of the domain [0, 1] x [0, 1]; x, y in metres (domain units), z = 0."""
+
+    @staticmethod
+    def base_link(sensor: str) -> str:
+        """Body frame of a vehicle, ``"<sensor>/base_link"`` (the Odometry child frame)."""
+        return f"{validate_sensor_name(sensor)}/base_link"
+
+
+class Topics:
+    """Absolute topic names. Message types are listed in :class:`MsgTypes`."""
+
+    CLOCK: Final = "/clock"
+    """Simulated time published by the plant (``rosgraph_msgs/msg/Clock``)."""
+    PLANT_FIELD: Final = "/plant/field"
+    """True field u(t_k) on the grid (``sensor_msgs/msg/PointCloud2``, organized)."""
+    OBSERVER_ESTIMATE: Final = "/observer/estimate"
+    """Estimated field u_hat(t_k) (``sensor_msgs/msg/PointCloud2``, organized)."""
+    OBSERVER_ERROR: Final = "/observer/error"
+    """Estimation error e = u - u_hat at t_k (``sensor_msgs/msg/PointCloud2``, organized)."""
+    OBSERVER_L2_ERROR: Final = "/observer/l2_error"
+    """L2 norms at t_k (``geometry_msgs/msg/Vector3Stamped``): x = ||u - u_hat||,
+    y = ||u_hat||, z = ||u||, all L2(Omega) norms."""
+    DIAGNOSTICS: Final = "/diagnostics"
+    """Sensor health (``diagnostic_msgs/msg/DiagnosticArray``), one status per sensor."""
+
+    @staticmethod
+    def cmd_vel(sensor: str) -> str:
+        """``"/<sensor>/cmd_vel"``: commanded map-frame velocity (TwistStamped, m/s)."""
+        return f"/{validate_sensor_name(sensor)}/cmd_vel"
+
+    @staticmethod
+    def odom(sensor: str) -> str:
+        """``"/<sensor>/odom"``: vehicle pose and velocity in the map frame (Odometry)."""
+        return f"/{validate_sensor_name(sensor)}/odom"
+
+    @staticmethod
+    def measurement(sensor: str) -> str:
+        """``"/<sensor>/measurement"``: the reading at the sensor's position (PointCloud2)."""
+        return f"/{validate_sensor_name(sensor)}/measurement"
+
+
+class MsgTypes:
+    """ROS type names (``pkg/msg/Type``) used on the topics, e.g. for bag metadata."""
+
+    CLOCK: Final = "rosgraph_msgs/msg/Clock"
+    FIELD: Final = "sensor_msgs/msg/PointCloud2"
+    MEASUREMENT: Final = "sensor_msgs/msg/PointCloud2"
+    L2_ERROR: Final = "geometry_msgs/msg/Vector3Stamped"
+    CMD_VEL: Final = "geometry_msgs/msg/TwistStamped"
+    ODOM: Final = "nav_msgs/msg/Odometry"
+    DIAGNOSTICS: Final = "diagnostic_msgs/msg/DiagnosticArray"
+
+
+class Modes:
+    """Health modes of a sensor (design.md section 1, paper Tables I and II)."""
+
+    SENSITIVE: Final = "sensitive"
+    """Information-sensitive: m_thresh - m > eps; moves up the error gradient."""
+    NEUTRAL: Final = "neutral"
+    """Information-neutral: abs(m - m_thresh) <= eps."""
+    AVERSE: Final = "averse"
+    """Information-averse (latched): m - m_thresh > eps; moves down the error gradient."""
+    INOPERATIVE: Final = "inoperative"
+    """m >= m_max: the sensor stops and gives no more readings."""
+    ALL: Final = (SENSITIVE, NEUTRAL, AVERSE, INOPERATIVE)

@@ -1,0 +1,62 @@
+"""Stamp synchronization for the lockstep graph (message_filters is not available here).
+
+A node that needs one message from each of several topics for the same stamp keeps a
+:class:`StampSync`: it files each decoded message under (stamp, key) and gets back the stamps
+whose set is complete, in ascending order. Stamps at or before the last completed one are
+dropped (replayed TRANSIENT_LOCAL history, duplicates), and the buffer is bounded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Generic, TypeVar
+
+T = TypeVar("T")
+
+
+class StampSync(Generic[T]):
+    """Collects items keyed by stamp (int ns) until every required key has arrived."""
+
+    def __init__(self, keys: Iterable[str], max_pending: int = 1000) -> None:
+        self.keys = frozenset(keys)
+        if not self.keys:
+            raise ValueError("StampSync needs at least one key")
+        self.max_pending = max_pending
+        self.last_done: int | None = None
+        self._pending: dict[int, dict[str, T]] = {}
+        self.dropped = 0
+
+    def add(self, key: str, stamp_ns: int, item: T) -> list[tuple[int, dict[str, T]]]:
+        """File ``item``; return the complete stamps (ascending) now ready, removing them.
+
+        A complete stamp releases only once every earlier pending stamp is complete or gone:
+        results come strictly in stamp order.
+        """
+        if key not in self.keys:
+            raise KeyError(f"unknown key {key!r}; expected one of {sorted(self.keys)}")
+        if self.last_done is not None and stamp_ns <= self.last_done:
+            self.dropped += 1
+            return []
+        self._pending.setdefault(stamp_ns, {})[key] = item
+        if len(self._pending) > self.max_pending:
+            oldest = min(self._pending)
+            del self._pending[oldest]
+            self.dropped += 1
+        ready: list[tuple[int, dict[str, T]]] = []
+        for stamp in sorted(self._pending):
+            got = self._pending[stamp]
+            if got.keys() < self.keys:
+                break
+            ready.append((stamp, self._pending.pop(stamp)))
+            self.last_done = stamp
+        return ready
+
+    def skip_incomplete_before(self, stamp_ns: int) -> None:
+        """Forget pending stamps older than ``stamp_ns`` (realtime: the world moved on)."""
+        for s in [s for s in self._pending if s < stamp_ns]:
+            del self._pending[s]
+            self.dropped += 1
+
+    @property
+    def pending(self) -> int:
+        return len(self._pending)

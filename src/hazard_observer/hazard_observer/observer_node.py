@@ -1,0 +1,101 @@
+"""The observer node: the Galerkin estimator fed by every sensor's measurement.
+
+For each stamp t_k it waits for every ``/<sensor>/measurement`` and the true ``/plant/field``
+(the simulation's ground truth, used only to form the error), brings the estimate to t_k
+(hazard_core.Observer) and publishes ``/observer/estimate``, ``/observer/error`` and
+``/observer/l2_error`` stamped t_k.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+from geometry_msgs.msg import Vector3Stamped
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+
+from hazard_core.observer import Observer
+from hazard_msgs_py import codecs, qos
+from hazard_msgs_py.codecs import CodecError, FieldData, Measurement
+from hazard_msgs_py.names import Topics
+from hazard_msgs_py.runtime import configure, run
+from hazard_msgs_py.sync import StampSync
+
+FIELD = "/field"
+
+
+class ObserverNode(Node):
+    def __init__(self) -> None:
+        super().__init__("observer")
+        scenario, _ = configure(self, "observer")
+        self.scenario = scenario
+        self.core = Observer(scenario)
+        self.mesh = self.core.disc.mesh
+        self.names = [s.name for s in scenario.sensors]
+        self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
+        self.sync: StampSync[Measurement | FieldData] = StampSync([*self.names, FIELD])
+        self.pub_est = self.create_publisher(PointCloud2, Topics.OBSERVER_ESTIMATE, qos.LOCKSTEP)
+        self.pub_err = self.create_publisher(PointCloud2, Topics.OBSERVER_ERROR, qos.LOCKSTEP)
+        self.pub_l2 = self.create_publisher(Vector3Stamped, Topics.OBSERVER_L2_ERROR,
+                                            qos.STREAM)
+        for n in self.names:
+            self.create_subscription(PointCloud2, Topics.measurement(n),
+                                     lambda msg, n=n: self._on_measurement(n, msg), qos.LOCKSTEP)
+        self.create_subscription(PointCloud2, Topics.PLANT_FIELD, self._on_field, qos.LOCKSTEP)
+        self.bad_messages = 0
+        self.get_logger().info(f"observer: {self.core.disc.n} states, {len(self.names)} sensor(s)")
+
+    def _bad(self, topic: str, exc: Exception) -> None:
+        self.bad_messages += 1
+        self.get_logger().warn(f"dropped a bad message on {topic}: {exc}",
+                               throttle_duration_sec=5.0)
+
+    def _on_measurement(self, name: str, msg: PointCloud2) -> None:
+        try:
+            m = codecs.decode_measurement(msg)
+            self.mesh.locate(m.x, m.y)
+        except (CodecError, ValueError) as exc:
+            self._bad(Topics.measurement(name), exc)
+            return
+        self._process(self.sync.add(name, m.stamp_ns, m))
+
+    def _on_field(self, msg: PointCloud2) -> None:
+        try:
+            f = codecs.decode_field(msg)
+            if f.values.shape != self.mesh.full_shape:
+                raise ValueError(f"grid {f.values.shape}, expected {self.mesh.full_shape}")
+        except (CodecError, ValueError) as exc:
+            self._bad(Topics.PLANT_FIELD, exc)
+            return
+        self._process(self.sync.add(FIELD, f.stamp_ns, f))
+
+    def _process(self, ready: list[tuple[int, dict[str, Measurement | FieldData]]]) -> None:
+        for stamp, items in ready:
+            k = round(stamp / self.dt_ns)
+            meas = [items[n] for n in self.names]
+            field = items[FIELD]
+            assert isinstance(field, FieldData)
+            positions = np.array([[m.x, m.y] for m in meas if isinstance(m, Measurement)])
+            values = np.array([m.value for m in meas if isinstance(m, Measurement)])
+            try:
+                out = self.core.update(k, positions, values, field.values)
+            except ValueError as exc:
+                self._bad("measurements", exc)
+                continue
+            self.pub_est.publish(codecs.encode_field(self.mesh.x_nodes, self.mesh.y_nodes,
+                                                     out.estimate, stamp))
+            assert out.error is not None
+            self.pub_err.publish(codecs.encode_field(self.mesh.x_nodes, self.mesh.y_nodes,
+                                                     out.error, stamp))
+            self.pub_l2.publish(codecs.encode_l2(stamp, out.l2_error, out.estimate_norm,
+                                                 out.truth_norm))
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    sys.exit(run(ObserverNode, "observer", args))
+
+
+if __name__ == "__main__":
+    main()

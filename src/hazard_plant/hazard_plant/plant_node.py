@@ -1,0 +1,181 @@
+"""The plant node: true process + vehicles, driven by velocity commands.
+
+Publishes, at every step k (stamp t_k = k dt, sim time): ``/clock``, each sensor's
+``/<sensor>/measurement`` (one-point PointCloud2 at its pose, NaN when inoperative) and
+``/<sensor>/odom``, and the true field ``/plant/field``. Subscribes ``/<sensor>/cmd_vel``.
+
+* ``lockstep``: steps from t_k only once a command stamped t_k has come from every live
+  sensor, so a run is deterministic and equals the in-process hazard_core run.
+* ``realtime``: steps on a wall timer at ``rate`` sim seconds per wall second with the latest
+  command of each vehicle; a command older than ``command_timeout`` (sim s) stops it.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import PointCloud2
+
+from hazard_core.plant import Plant
+from hazard_msgs_py import codecs, qos
+from hazard_msgs_py.codecs import CodecError
+from hazard_msgs_py.names import Topics
+from hazard_msgs_py.runtime import configure, run
+
+
+class PlantNode(Node):
+    def __init__(self) -> None:
+        super().__init__("plant")
+        scenario, settings = configure(self, "plant")
+        self.scenario = scenario
+        self.mode = str(settings["mode"])
+        self.rate = float(settings["rate"])
+        self.command_timeout = float(settings["command_timeout"])
+        self.odom_every = int(settings["odom_every"])
+        self.core = Plant(scenario)
+        self.names = [s.name for s in scenario.sensors]
+        self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
+        self.steps = scenario.time.steps
+        mesh = self.core.disc.mesh
+        self._x_nodes, self._y_nodes = mesh.x_nodes, mesh.y_nodes
+        self.pub_clock = self.create_publisher(Clock, Topics.CLOCK, qos.CLOCK)
+        self.pub_field = self.create_publisher(PointCloud2, Topics.PLANT_FIELD, qos.LOCKSTEP)
+        self.pub_meas = [self.create_publisher(PointCloud2, Topics.measurement(n),
+                                               qos.LOCKSTEP) for n in self.names]
+        self.pub_odom = [self.create_publisher(Odometry, Topics.odom(n), qos.LOCKSTEP)
+                         for n in self.names]
+        # Latest command per sensor: (stamp ns, vx, vy); lockstep keeps them by stamp.
+        self._latest: list[tuple[int, float, float] | None] = [None] * len(self.names)
+        self._by_stamp: list[dict[int, tuple[float, float]]] = [{} for _ in self.names]
+        self._cmd_subs = [
+            self.create_subscription(TwistStamped, Topics.cmd_vel(n),
+                                     lambda msg, i=i: self._on_cmd(i, msg), qos.LOCKSTEP)
+            for i, n in enumerate(self.names)]
+        self.bad_messages = 0
+        self.done = False
+        self.started = False
+        self._gate_since = self.get_clock().now()
+        self._gate = self.create_timer(0.02, self._check_gate)
+        if self.mode == "realtime":
+            self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(
+            f"plant: scenario '{scenario.name}', {len(self.names)} sensor(s), "
+            f"{mesh.n_dofs} states, dt {scenario.time.dt} s, {self.steps} steps, {self.mode}")
+
+    # ---------------------------------------------------------------- start gate
+    def _check_gate(self) -> None:
+        """Start once the graph is connected: a publisher on every cmd_vel (the guidance) and
+        a subscriber on the field (the observer). Late joiners still get the first cycles
+        (TRANSIENT_LOCAL), but volatile listeners such as /diagnostics recorders do not."""
+        ready = (all(sub.get_publisher_count() > 0 for sub in self._cmd_subs)
+                 and self.pub_field.get_subscription_count() > 0)
+        if not ready:
+            waited = (self.get_clock().now() - self._gate_since).nanoseconds / 1e9
+            if waited > 5.0:
+                self._gate_since = self.get_clock().now()
+                self.get_logger().info("plant: waiting for the guidance (cmd_vel publishers) "
+                                       "and the observer (/plant/field subscriber)")
+            return
+        self._gate.cancel()
+        self.started = True
+        self._publish()
+        if self.mode == "realtime":
+            self._timer = self.create_timer(self.scenario.time.dt / self.rate, self._on_timer)
+
+    # ---------------------------------------------------------------- publishing
+    def _publish(self) -> None:
+        k = self.core.k
+        stamp = k * self.dt_ns
+        self.pub_clock.publish(codecs.encode_clock(stamp))
+        meas = self.core.measurements()
+        for i, pub in enumerate(self.pub_meas):
+            x, y = meas.positions[i]
+            pub.publish(codecs.encode_measurement(float(x), float(y), float(meas.values[i]),
+                                                  stamp))
+        if k % self.odom_every == 0 or k == self.steps:
+            for i, pub in enumerate(self.pub_odom):
+                x, y = meas.positions[i]
+                vx, vy = meas.velocities[i]
+                pub.publish(codecs.encode_odom(self.names[i], float(x), float(y), float(vx),
+                                               float(vy), stamp))
+        self.pub_field.publish(codecs.encode_field(self._x_nodes, self._y_nodes,
+                                                   self.core.field(), stamp))
+        if k >= self.steps and not self.done:
+            self.done = True
+            self.get_logger().info(f"plant: reached t_end = {k * self.dt_ns / 1e9:g} s")
+
+    # ---------------------------------------------------------------- commands
+    def _on_cmd(self, i: int, msg: TwistStamped) -> None:
+        try:
+            cmd = codecs.decode_cmd_vel(msg)
+        except CodecError as exc:
+            self.bad_messages += 1
+            self.get_logger().warn(f"dropped a bad {Topics.cmd_vel(self.names[i])}: {exc}",
+                                   throttle_duration_sec=5.0)
+            return
+        now = self.core.k * self.dt_ns
+        if cmd.stamp_ns < now:
+            return  # stale (replayed history or a late command)
+        latest = self._latest[i]
+        if latest is None or cmd.stamp_ns >= latest[0]:
+            self._latest[i] = (cmd.stamp_ns, cmd.vx, cmd.vy)
+        if self.mode == "lockstep":
+            self._by_stamp[i][cmd.stamp_ns] = (cmd.vx, cmd.vy)
+            if self.started:
+                self._try_lockstep_step()
+
+    def _try_lockstep_step(self) -> None:
+        while not self.done:
+            now = self.core.k * self.dt_ns
+            alive = self.core.alive()
+            if not all(now in self._by_stamp[i] for i in range(len(self.names)) if alive[i]):
+                return
+            cmds = np.zeros((len(self.names), 2))
+            for i in range(len(self.names)):
+                c = self._by_stamp[i].pop(now, None)
+                if c is not None:
+                    cmds[i] = c
+                for s in [s for s in self._by_stamp[i] if s < now]:
+                    del self._by_stamp[i][s]
+            self.core.step(cmds)
+            self._publish()
+
+    def _on_timer(self) -> None:
+        if self.done:
+            return
+        now = self.core.k * self.dt_ns
+        timeout_ns = codecs.ns_from_seconds(self.command_timeout)
+        cmds = np.zeros((len(self.names), 2))
+        for i, latest in enumerate(self._latest):
+            if latest is not None and now - latest[0] <= timeout_ns:
+                cmds[i] = (latest[1], latest[2])
+        self.core.step(cmds)
+        self._publish()
+
+    def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name == "rate":
+                value = float(p.value)
+                if not 0.0 < value <= 1000.0:
+                    return SetParametersResult(successful=False,
+                                               reason="rate: allowed (0, 1000]")
+                self.rate = value
+                self._timer.timer_period_ns = int(self.scenario.time.dt / value * 1e9)
+                self._timer.reset()
+        return SetParametersResult(successful=True)
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    sys.exit(run(PlantNode, "plant", args))
+
+
+if __name__ == "__main__":
+    main()
