@@ -28,7 +28,7 @@ $(BUILT): $(STAMP) $(SRCS)
 	@touch $@
 
 lint: $(STAMP)
-	$(BIN)/ruff check src tests bench
+	$(BIN)/ruff check src tests $(wildcard bench tools)
 	$(BIN)/mypy
 
 test: build lint
