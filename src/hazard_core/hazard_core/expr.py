@@ -20,6 +20,7 @@ import numpy as np
 
 from hazard_core.arraytypes import FloatArray
 
+ARITY: Mapping[str, int] = {"minimum": 2, "maximum": 2}  # every other function takes 1
 FUNCTIONS: Mapping[str, Callable[..., Any]] = {
     "sin": np.sin,
     "cos": np.cos,
@@ -122,6 +123,7 @@ def parse(source: object, allowed: tuple[str, ...],
         raise ExpressionError(f"cannot parse {text!r}: {exc.msg}") from None
     consts = dict(constants or {})
     used: set[str] = set()
+    call_names: set[int] = set()
     for node in ast.walk(tree):
         if not isinstance(node, _ALLOWED_NODES):
             raise ExpressionError(f"{type(node).__name__} is not allowed in {text!r}")
@@ -136,9 +138,16 @@ def parse(source: object, allowed: tuple[str, ...],
                 )
             if node.keywords:
                 raise ExpressionError(f"keyword arguments are not allowed in {text!r}")
+            want = ARITY.get(node.func.id, 1)
+            if len(node.args) != want:
+                raise ExpressionError(f"{node.func.id}() takes {want} argument(s), got "
+                                      f"{len(node.args)} in {text!r}")
+            call_names.add(id(node.func))
         if isinstance(node, ast.Name):
             name = node.id
-            if name in FUNCTIONS or name in CONSTANTS or name in consts:
+            if name in FUNCTIONS:
+                continue  # checked below: only as the callee of a call
+            if name in CONSTANTS or name in consts:
                 continue
             if name not in allowed:
                 raise ExpressionError(
@@ -146,7 +155,13 @@ def parse(source: object, allowed: tuple[str, ...],
                     f"{', '.join(allowed) or 'none'}; constants: {', '.join(CONSTANTS)}"
                 )
             used.add(name)
-    # Call function names are ast.Name too: drop them from the variables.
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Name) and node.id in FUNCTIONS and id(node) not in call_names:
+            raise ExpressionError(f"function '{node.id}' used as a value in {text!r}")
+    # Integer constants become floats: no big-integer arithmetic (10**400, 9**9**9).
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, int):
+            node.value = float(node.value)
     code = compile(tree, "<expr>", "eval")
     names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
     bound = tuple(sorted((k, float(v)) for k, v in consts.items() if k in names))

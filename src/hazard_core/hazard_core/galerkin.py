@@ -155,24 +155,30 @@ class TensorMesh:
 
         G is the unit-mass 2D Gaussian of standard deviation ``sigma`` (m), truncated at 4 sigma
         and by the domain (a kernel near a wall loses the mass outside it). Integrated by Gauss
-        quadrature on every element the support touches, with at least ~3 points per sigma.
+        quadrature on the part of each element the support covers.
         """
         self.locate(x, y)
         rad = 4.0 * sigma
         ex0, ex1 = max(int((x - rad) / self.hx), 0), min(int((x + rad) / self.hx), self.nx - 1)
         ey0, ey1 = max(int((y - rad) / self.hy), 0), min(int((y + rad) / self.hy), self.ny - 1)
-        nq = max(quadrature, min(12, math.ceil(3.0 * max(self.hx, self.hy) / sigma)))
-        g, wq = gauss_legendre(nq)
+        g, wq = gauss_legendre(max(quadrature, 20))  # ~3 points per sigma over +-4 sigma
         exs = np.arange(ex0, ex1 + 1)
         eys = np.arange(ey0, ey1 + 1)
-        xq = (exs[:, None] + g[None, :]) * self.hx  # (Ex, q)
-        yq = (eys[:, None] + g[None, :]) * self.hy
-        kx = np.exp(-0.5 * ((xq - x) / sigma) ** 2) / (math.sqrt(2 * math.pi) * sigma)
-        ky = np.exp(-0.5 * ((yq - y) / sigma) ** 2) / (math.sqrt(2 * math.pi) * sigma)
-        N = np.stack([1.0 - g, g])  # (2, q)
-        # separable: integral over element of kx(x) ky(y) Nx_a(x) Ny_b(y)
-        ix = np.einsum("eq,aq,q->ea", kx, N, wq) * self.hx  # (Ex, 2)
-        iy = np.einsum("eq,bq,q->eb", ky, N, wq) * self.hy  # (Ey, 2)
+
+        def axis(es: IntArray, h: float, c: float) -> FloatArray:
+            # integrate over each element's overlap with [c - rad, c + rad] only, so the
+            # quadrature resolves the kernel whatever sigma / h is
+            a = np.maximum(es * h, c - rad)
+            b = np.minimum((es + 1) * h, c + rad)
+            q = a[:, None] + (b - a)[:, None] * g[None, :]  # (E, q)
+            k = np.exp(-0.5 * ((q - c) / sigma) ** 2) / (math.sqrt(2 * math.pi) * sigma)
+            s_loc = q / h - es[:, None]
+            w = wq[None, :] * (b - a)[:, None]
+            return np.stack([np.sum(k * (1 - s_loc) * w, axis=1),
+                             np.sum(k * s_loc * w, axis=1)], axis=1)  # (E, 2)
+
+        ix = axis(exs, self.hx, x)
+        iy = axis(eys, self.hy, y)
         # scatter to 1D node integrals, then the 2D tensor product
         px = np.zeros(self.nx + 1)
         np.add.at(px, exs, ix[:, 0])
@@ -404,6 +410,8 @@ class Discretization:
         self.A: sp.csr_matrix = sp.csr_matrix(A)
         self.M.sum_duplicates()
         self.A.sum_duplicates()
+        self.M.eliminate_zeros()
+        self.A.eliminate_zeros()
         self.F: FloatArray = load_2d(mesh, _coef(pde.source_b, lx, ly), nq)
         self.source_f = pde.source_f
         self.boundary_loads = tuple(loads)

@@ -130,7 +130,8 @@ def velocity_command(mode: Mode, grad: tuple[float, float], m: float, spec: Guid
     """The commanded velocity (m/s, map frame) of eqs. (12)/(14) for one sensor.
 
     * sensitive: +N v(t) (up the error gradient); averse: -N v(t) (down it);
-    * neutral, ``level_set``: along the unit tangent (-e_y, e_x) of the level set; ``slow``:
+    * neutral, ``level_set``: along the unit tangent (-e_y, e_x) of the level set (for both
+      direction laws: sign components would leave the level set); ``slow``:
       +N v(t) times ``neutral_speed_factor``;
     * inoperative: zero.
 
@@ -153,7 +154,9 @@ def velocity_command(mode: Mode, grad: tuple[float, float], m: float, spec: Guid
         dx, dy = direction(gx, gy, spec.direction)
         return -dx * v, -dy * v
     if spec.neutral == "level_set" and edge == "interior":
-        dx, dy = direction(-gy, gx, spec.direction)
+        # The unit tangent whatever the direction law: per-axis signs of the tangent would
+        # have a component along the gradient and leave the level set.
+        dx, dy = direction(-gy, gx, "unit")
         return dx * v, dy * v
     dx, dy = direction(gx, gy, spec.direction)
     f = spec.neutral_speed_factor

@@ -335,6 +335,15 @@ def _range_text(lo: float | None, hi: float | None, lo_open: bool, hi_open: bool
 def _check_field(key: str, e: Expr, dom: Domain, *, positive: bool = False,
                  t_end: float | None = None) -> None:
     """Evaluate a coefficient on a sample grid (or a time signal on [0, t_end]): finite?"""
+    try:
+        _check_values(key, e, dom, positive, t_end)
+    except ScenarioError:
+        raise
+    except (ArithmeticError, ValueError, TypeError) as exc:
+        raise ScenarioError(key, e.source, f"an expression that evaluates ({exc})") from None
+
+
+def _check_values(key: str, e: Expr, dom: Domain, positive: bool, t_end: float | None) -> None:
     if t_end is not None:
         vals = np.array([e.scalar(t=float(t), lx=dom.lx, ly=dom.ly)
                          for t in np.linspace(0.0, t_end, 101)])

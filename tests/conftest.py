@@ -1,0 +1,69 @@
+"""Shared fixtures of the test suite.
+
+Core tests (``tests/test_core_*.py``) use:
+
+* ``rng``: a seeded numpy Generator, so every random case is reproducible;
+* ``make_scenario``: builds a validated :class:`hazard_core.scenario.Scenario` from a small,
+  cheap base (unit square, 8 x 8 elements, pure diffusion, Dirichlet all round, one interior
+  Dirac sensor) updated by nested overrides; see :func:`build_scenario`.
+
+Python warnings are already errors (``filterwarnings = error`` in pyproject.toml); for the core
+tests numpy floating-point errors (overflow, division by zero, invalid operations) raise too.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Iterator, Mapping
+from typing import Any
+
+import numpy as np
+import pytest
+
+BASE_SCENARIO: dict[str, Any] = {
+    "name": "test",
+    "domain": {"lx": 1.0, "ly": 1.0},
+    "mesh": {"nx": 8, "ny": 8, "quadrature": 4},
+    "pde": {"diffusion_x": 1.0, "diffusion_y": 1.0, "advection_x": 0.0, "advection_y": 0.0,
+            "reaction": 0.0, "source_b": 0.0, "source_f": 0.0, "initial": 0.0},
+    "time": {"t_end": 1.0, "dt": 0.01, "scheme": "bdf2"},
+    "sensors": {"s0": {"edge": "interior", "position": [0.5, 0.5]}},
+}
+
+
+def _merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        if key != "sensors" and isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def build_scenario(overrides: Mapping[str, Any] | None = None) -> Any:
+    """The base scenario with ``overrides`` merged in section by section (nested mappings are
+    merged recursively; ``sensors``, when given, replaces the base sensors entirely)."""
+    from hazard_core.scenario import scenario_from_dict
+
+    return scenario_from_dict(_merge(BASE_SCENARIO, overrides or {}))
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20240607)
+
+
+@pytest.fixture
+def make_scenario() -> Callable[..., Any]:
+    """``make_scenario({"mesh": {"nx": 16}, ...})`` -> validated Scenario (see build_scenario)."""
+    return build_scenario
+
+
+@pytest.fixture(autouse=True)
+def _numpy_errors_raise(request: pytest.FixtureRequest) -> Iterator[None]:
+    if not request.node.path.name.startswith("test_core_"):
+        yield
+        return
+    with np.errstate(over="raise", divide="raise", invalid="raise"):
+        yield
