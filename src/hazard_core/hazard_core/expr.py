@@ -72,7 +72,7 @@ class Expr:
 
     source: str
     variables: frozenset[str]
-    _code: Any = field(repr=False, compare=False)
+    _fn: Callable[..., Any] = field(repr=False, compare=False)
     constants: tuple[tuple[str, float], ...] = ()
 
     @property
@@ -89,16 +89,16 @@ class Expr:
         ly: float = 1.0,
     ) -> FloatArray:
         """Evaluate, broadcasting the result to the common shape of ``x`` and ``y``."""
-        env: dict[str, Any] = dict(FUNCTIONS)
-        env.update(self.constants)
-        env.update(x=x, y=y, t=t, pi=math.pi, lx=lx, ly=ly)
         with np.errstate(all="ignore"):
-            out = eval(self._code, {"__builtins__": {}}, env)  # checked AST only
+            out = self._fn(x, y, t, lx, ly)
         shape = np.broadcast_shapes(np.shape(x), np.shape(y))
         return np.broadcast_to(np.asarray(out, dtype=np.float64), shape).astype(np.float64)
 
-    def scalar(self, **kw: float) -> float:
-        return float(self(**kw))
+    def scalar(self, *, x: float = 0.0, y: float = 0.0, t: float = 0.0, lx: float = 1.0,
+               ly: float = 1.0) -> float:
+        """Evaluate at one point / time (the per-step path: no array work)."""
+        with np.errstate(all="ignore"):
+            return float(self._fn(x, y, t, lx, ly))
 
 
 def parse(source: object, allowed: tuple[str, ...],
@@ -162,7 +162,11 @@ def parse(source: object, allowed: tuple[str, ...],
     for node in ast.walk(tree):
         if isinstance(node, ast.Constant) and isinstance(node.value, int):
             node.value = float(node.value)
-    code = compile(tree, "<expr>", "eval")
+    args = ast.arguments(posonlyargs=[], args=[ast.arg(arg=a) for a in ("x", "y", "t", "lx", "ly")],
+                         kwonlyargs=[], kw_defaults=[], defaults=[])
+    lam = ast.fix_missing_locations(ast.Expression(body=ast.Lambda(args=args, body=tree.body)))
+    env: dict[str, Any] = {"__builtins__": {}, "pi": math.pi, **FUNCTIONS, **consts}
+    fn = eval(compile(lam, "<expr>", "eval"), env)  # a checked AST only
     names = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
     bound = tuple(sorted((k, float(v)) for k, v in consts.items() if k in names))
-    return Expr(text, frozenset(used & set(VARIABLES)), code, bound)
+    return Expr(text, frozenset(used & set(VARIABLES)), fn, bound)

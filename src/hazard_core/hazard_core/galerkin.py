@@ -73,6 +73,7 @@ class TensorMesh:
         self.node_to_dof: IntArray = node_to_dof
         self._fx0, self._fy0 = int(self.free_x[0]), int(self.free_y[0])
         self.full_shape = (nx + 1, ny + 1)
+        self._stencils: dict[tuple[float, float], Stencil] = {}
 
     # ----------------------------------------------------------------- full <-> dofs
     def to_full(self, u: FloatArray) -> FloatArray:
@@ -142,7 +143,22 @@ class TensorMesh:
                 float(np.sum(w * gy_p[a:a + 2, b:b + 2])))
 
     def point_stencil(self, x: float, y: float) -> Stencil:
-        """Dirac functional u -> u(x, y) on the dofs (Dirichlet corners drop out)."""
+        """Dirac functional u -> u(x, y) on the dofs (Dirichlet corners drop out).
+
+        Memoized on the point: the plant's reading and the observer's injection of a step use
+        the same pose.
+        """
+        key = (x, y)
+        hit = self._stencils.get(key)
+        if hit is not None:
+            return hit
+        st = self._point_stencil(x, y)
+        if len(self._stencils) >= 64:
+            self._stencils.pop(next(iter(self._stencils)))
+        self._stencils[key] = st
+        return st
+
+    def _point_stencil(self, x: float, y: float) -> Stencil:
         ex, ey, s, r = self.locate(x, y)
         nodes = np.array(self._corners(ex, ey))
         w = np.array([(1 - s) * (1 - r), s * (1 - r), (1 - s) * r, s * r])

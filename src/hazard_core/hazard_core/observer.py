@@ -91,11 +91,14 @@ class Observer:
             self.integrator.advance(self.disc.load(j * self.dt, source=self._source), inj)
         self.k = k
         mesh = self.disc.mesh
-        est = mesh.to_full(self.integrator.u)
-        est_norm = self.disc.l2_norm(self.integrator.u)
+        u_hat = self.integrator.u
+        est = mesh.to_full(u_hat)
         if truth is None:
-            return ObserverOutput(k, k * self.dt, est, None, math.nan, est_norm, math.nan)
+            return ObserverOutput(k, k * self.dt, est, None, math.nan,
+                                  self.disc.l2_norm(u_hat), math.nan)
         u = mesh.from_full(truth)
-        e = u - self.integrator.u
-        return ObserverOutput(k, k * self.dt, est, mesh.to_full(e), self.disc.l2_norm(e),
-                              est_norm, self.disc.l2_norm(u))
+        e = u - u_hat
+        V = np.column_stack((e, u_hat, u))  # the three L2 norms in one sparse product
+        sq = np.einsum("ij,ij->j", V, self.disc.M @ V)
+        n_e, n_hat, n_u = (math.sqrt(max(float(v), 0.0)) for v in sq)
+        return ObserverOutput(k, k * self.dt, est, mesh.to_full(e), n_e, n_hat, n_u)

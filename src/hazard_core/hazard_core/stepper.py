@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg import lapack
 
 from hazard_core.arraytypes import FloatArray, IntArray
 from hazard_core.galerkin import Stencil
@@ -53,19 +54,45 @@ class Injection:
         return out
 
 
+BANDED_MAX_BANDWIDTH = 32
+"""Matrices whose half-bandwidth is at most this are factored as banded LU (LAPACK gbtrf):
+for the paper's 20 x 20 unknowns (half-bandwidth 21) a banded solve takes about half the time
+of SuperLU's, whose fixed cost dominates at that size; wider bands (100 x 100 meshes) go to
+SuperLU with a minimum-degree ordering. The rule depends only on the matrix, so every process
+of the node graph picks the same solver and gets the same bits."""
+
+
 class Factorization:
-    """Sparse LU of a fixed matrix with a bounded LRU cache of its inverse's columns."""
+    """LU of a fixed matrix (banded LAPACK or SuperLU) with a bounded LRU cache of its
+    inverse's columns."""
 
     def __init__(self, S: sp.spmatrix, cache_bytes: int = 64 * 2**20) -> None:
         self.n = S.shape[0]
-        self.lu = spla.splu(sp.csc_matrix(S), permc_spec="MMD_AT_PLUS_A")
+        coo = sp.coo_matrix(S)
+        self.bandwidth = int(np.max(np.abs(coo.row - coo.col))) if coo.nnz else 0
+        self.banded = self.bandwidth <= BANDED_MAX_BANDWIDTH
+        if self.banded:
+            kl = ku = self.bandwidth
+            ab = np.zeros((2 * kl + ku + 1, self.n), order="F")
+            ab[kl + ku + coo.row - coo.col, coo.col] = coo.data
+            lub, piv, info = lapack.dgbtrf(ab, kl, ku)
+            if info != 0:
+                raise np.linalg.LinAlgError(f"banded LU failed (info {info})")
+            self._band = (lub, piv, kl, ku)
+        else:
+            self.lu = spla.splu(sp.csc_matrix(S), permc_spec="MMD_AT_PLUS_A")
         self.capacity = max(16, cache_bytes // (8 * self.n))
         self._cols: OrderedDict[int, FloatArray] = OrderedDict()
         self.column_solves = 0
 
     def solve(self, b: FloatArray) -> FloatArray:
-        x: FloatArray = self.lu.solve(b)
-        return x
+        """S^-1 b for b of shape (n,) or (n, k)."""
+        if self.banded:
+            lub, piv, kl, ku = self._band
+            x, _info = lapack.dgbtrs(lub, kl, ku, b, piv)  # info != 0 only for bad args
+            return np.asarray(x, dtype=np.float64)
+        out: FloatArray = self.lu.solve(b)
+        return out
 
     def columns(self, dofs: IntArray) -> FloatArray:
         """``S^-1 e_j`` for each j in ``dofs``, shape (n, len(dofs))."""
@@ -73,7 +100,7 @@ class Factorization:
         if missing:
             E = np.zeros((self.n, len(missing)))
             E[missing, np.arange(len(missing))] = 1.0
-            X = self.lu.solve(E)
+            X = self.solve(E)
             self.column_solves += len(missing)
             for i, j in enumerate(missing):
                 self._cols[j] = np.ascontiguousarray(X[:, i])
@@ -162,6 +189,17 @@ class Integrator:
         if not len(inj):
             return fac.solve(r)
         p = len(inj)
+        if p == 1:  # Sherman-Morrison, the paper's single sensor
+            st, k, y = inj.stencils[0], float(inj.gains[0]), float(inj.readings[0])
+            rhs = r.copy()
+            rhs[st.dofs] += (beta * k * y) * st.weights
+            z = fac.solve(rhs)
+            w = fac.columns(st.dofs) @ st.weights
+            c = float(st.weights @ z[st.dofs]) / (float(st.weights @ w[st.dofs])
+                                                   + 1.0 / (beta * k))
+            u1: FloatArray = z - c * w
+            return u1
+        # several sensors: Woodbury with the p x p capacitance matrix
         rhs = r.copy()
         for st, k, y in zip(inj.stencils, inj.gains, inj.readings, strict=True):
             rhs[st.dofs] += beta * k * y * st.weights
@@ -175,6 +213,5 @@ class Integrator:
         for i, st in enumerate(inj.stencils):
             G[i, :] = st.weights @ W[st.dofs, :]
         G[np.diag_indices(p)] += 1.0 / (beta * inj.gains)
-        c = np.linalg.solve(G, qz) if p > 1 else qz / G[0, 0]
-        u: FloatArray = z - W @ c
+        u: FloatArray = z - W @ np.linalg.solve(G, qz)
         return u

@@ -28,34 +28,40 @@ class Vehicle:
         self.position: FloatArray = np.array(spec.position, dtype=np.float64)
         self.velocity: FloatArray = np.zeros(2)
 
-    def _saturate(self, command: FloatArray) -> FloatArray:
-        c = np.clip(np.nan_to_num(command, nan=0.0, posinf=0.0, neginf=0.0),
-                    -self.v_max, self.v_max)
-        if self.spec.edge == "top":
-            c[1] = 0.0
-        elif self.spec.edge == "right":
-            c[0] = 0.0
-        return c
-
     def step(self, command: FloatArray, dt: float) -> None:
-        """Advance by dt (s) under ``command`` (m/s, map frame), held constant over the step."""
-        c = self._saturate(np.asarray(command, dtype=np.float64))
+        """Advance by dt (s) under ``command`` (m/s, map frame), held constant over the step.
+
+        Plain floats: this runs every step for every vehicle.
+        """
+        vm = self.v_max
+        cx, cy = float(command[0]), float(command[1])
+        cx = 0.0 if not math.isfinite(cx) else min(max(cx, -vm), vm)
+        cy = 0.0 if not math.isfinite(cy) else min(max(cy, -vm), vm)
+        edge = self.spec.edge
+        if edge == "top":
+            cy = 0.0
+        elif edge == "right":
+            cx = 0.0
         veh = self.spec.vehicle
         if veh.model == "kinematic":
-            v0 = v1 = c
+            v0x, v0y, v1x, v1y = cx, cy, cx, cy
         else:
-            v0 = self.velocity
-            target = c + (v0 - c) * math.exp(-dt / veh.time_constant)
-            dv = np.clip(target - v0, -veh.max_accel * dt, veh.max_accel * dt)
-            v1 = v0 + dv
-        p = self.position + 0.5 * dt * (v0 + v1)
-        lo = np.zeros(2)
-        hi = np.array([self.domain.lx, self.domain.ly])
-        clamped = np.clip(p, lo, hi)
-        v1 = np.where(clamped != p, 0.0, v1)
-        if self.spec.edge == "top":
-            clamped[1] = self.domain.ly
-        elif self.spec.edge == "right":
-            clamped[0] = self.domain.lx
-        self.position = clamped
-        self.velocity = np.array(v1, dtype=np.float64)
+            v0x, v0y = float(self.velocity[0]), float(self.velocity[1])
+            decay = math.exp(-dt / veh.time_constant)
+            dv_max = veh.max_accel * dt
+            v1x = v0x + min(max((cx + (v0x - cx) * decay) - v0x, -dv_max), dv_max)
+            v1y = v0y + min(max((cy + (v0y - cy) * decay) - v0y, -dv_max), dv_max)
+        px = float(self.position[0]) + 0.5 * dt * (v0x + v1x)
+        py = float(self.position[1]) + 0.5 * dt * (v0y + v1y)
+        lx, ly = self.domain.lx, self.domain.ly
+        qx, qy = min(max(px, 0.0), lx), min(max(py, 0.0), ly)
+        if qx != px:
+            v1x = 0.0
+        if qy != py:
+            v1y = 0.0
+        if edge == "top":
+            qy = ly
+        elif edge == "right":
+            qx = lx
+        self.position = np.array([qx, qy])
+        self.velocity = np.array([v1x, v1y])

@@ -1,0 +1,455 @@
+"""Benchmark of the numerical core: one simulation step, the sparse solve, a large scenario.
+
+Run from the repository root (no install needed; ``src/hazard_core`` is put on ``sys.path`` when
+``hazard_core`` is not importable)::
+
+    python bench/core.py            # table + one JSON line (the last line of the output)
+    python bench/core.py --profile  # also a cProfile of the paper step, per-step microseconds
+
+A *step* is one iteration of the loop in :func:`hazard_core.simulation.simulate`: the plant's
+measurements and true field, ``Observer.update``, ``Guidance.update`` and ``Plant.step``.
+
+* paper: ``load_scenario("paper")`` (ternary, 21 x 21 elements, 400 dofs, one Dirac sensor).
+  A throw-away loop of ``--warmup`` steps warms the interpreter and the allocator; then a
+  fresh loop runs steps k = 0..N and steps 1..N are timed one by one with
+  ``time.perf_counter_ns`` (k = 0 is the observer's reset). N = 1000 is the paper's horizon.
+* large: the paper PDE on 100 x 100 elements (9801 dofs) with 8 interior Dirac sensors
+  ``sensor_0..sensor_7`` on a 4 x 2 grid. It runs in a fresh subprocess so that its peak RSS
+  (``ru_maxrss``) is its own: ``--large-warmup`` untimed steps, then ``--large-steps`` timed.
+* solve: one ``splu(...).solve(b)`` of the main implicit matrix (BDF2: 1.5 M + dt A) of the
+  same scenario, timed one by one the same way; ``step_to_solve_ratio`` = paper step / solve.
+
+Figures are medians (plus p90) of per-step times; the garbage collector stays enabled, as in
+a real run. The last output line is a JSON object with every figure and goal flag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import importlib.util
+import json
+import math
+import os
+import platform
+import pstats
+import resource
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+if importlib.util.find_spec("hazard_core") is None:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "hazard_core"))
+
+import numpy as np
+import scipy
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from hazard_core.galerkin import Discretization
+from hazard_core.guidance import Guidance
+from hazard_core.observer import Observer
+from hazard_core.plant import Plant, sensor_stencil
+from hazard_core.scenario import Scenario, load_scenario
+from hazard_core.stepper import Injection
+
+GOALS = {  # figure -> (goal, unit); every goal is an upper bound
+    "paper_step_us": (100.0, "us"),
+    "large_step_ms": (5.0, "ms"),
+    "large_peak_rss_mb": (400.0, "MB"),
+}
+PHASES = ("measurements", "observer", "guidance", "plant")
+LARGE_N = 100
+LARGE_SENSORS = 8
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+class Loop:
+    """The body of ``simulate``'s loop, one call per step, with per-phase timestamps."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        disc = Discretization(scenario)
+        self.disc = disc
+        self.plant = Plant(scenario, disc)
+        self.observer = Observer(scenario, disc)
+        self.guidance = Guidance(scenario, disc.mesh)
+        self.k = 0
+
+    def step(self) -> tuple[int, int, int, int, int]:
+        """One iteration at step k (then k += 1); returns five perf_counter_ns stamps."""
+        clock = time.perf_counter_ns
+        plant, k = self.plant, self.k
+        t0 = clock()
+        meas = plant.measurements()
+        truth = plant.field()
+        t1 = clock()
+        obs = self.observer.update(k, meas.positions, meas.values, truth)
+        t2 = clock()
+        assert obs.error is not None
+        guid = self.guidance.update(k, meas.positions, meas.values, obs.error)
+        t3 = clock()
+        plant.step(guid.commands)
+        t4 = clock()
+        self.k = k + 1
+        return t0, t1, t2, t3, t4
+
+    def run(self, steps: int) -> dict[str, np.ndarray]:
+        """``steps`` timed steps: ns per step (``total``) and per phase."""
+        stamps = np.array([self.step() for _ in range(steps)], dtype=np.int64)
+        d = np.diff(stamps, axis=1)
+        out = {name: d[:, i] for i, name in enumerate(PHASES)}
+        out["total"] = stamps[:, -1] - stamps[:, 0]
+        return out
+
+    def column_solves(self) -> int:
+        """Columns of S^-1 solved for by the observer's main factorization (the plant's
+        integrator has no injection, so it never solves for columns)."""
+        return (self.observer.integrator.factorization.column_solves
+                + self.plant.integrator.factorization.column_solves)
+
+    def alive(self) -> int:
+        return sum(self.plant.alive())
+
+
+def time_solve(plant: Plant, reps: int, seed: int = 0) -> np.ndarray:
+    """ns per SuperLU ``solve(b)`` of the main implicit (BDF2) matrix, ``reps`` times (after
+    10 untimed). The baseline is always SuperLU (scipy's sparse LU), whatever solver the core
+    picks for that matrix, so the ratio shows what the core adds over one sparse solve."""
+    integ = plant.integrator
+    lu = spla.splu(sp.csc_matrix(1.5 * integ.M + integ.dt * integ.A),
+                   permc_spec="MMD_AT_PLUS_A")
+    b = np.random.default_rng(seed).standard_normal(plant.integrator.n)
+    clock = time.perf_counter_ns
+    for _ in range(10):
+        lu.solve(b)
+    out = np.empty(reps, dtype=np.int64)
+    for i in range(reps):
+        t0 = clock()
+        lu.solve(b)
+        out[i] = clock() - t0
+    return out
+
+
+def stats(ns: np.ndarray, scale: float) -> dict[str, float]:
+    """Median / p90 / min / mean of ``ns`` divided by ``scale`` (1e3: us, 1e6: ms)."""
+    v = ns.astype(np.float64) / scale
+    return {"median": float(np.median(v)), "p90": float(np.percentile(v, 90)),
+            "min": float(v.min()), "mean": float(v.mean())}
+
+
+# --------------------------------------------------------------------------- scenarios
+
+
+def large_scenario(base: Scenario | None = None) -> Scenario:
+    """The paper PDE on LARGE_N x LARGE_N elements with 8 interior sensors on a 4 x 2 grid."""
+    base = base or load_scenario("paper")
+    template = base.to_dict()["sensors"]["sensor_0"]
+    dom = base.domain
+    sensors: dict[str, Any] = {}
+    for i in range(LARGE_SENSORS):
+        spec = json.loads(json.dumps(template))
+        spec["position"] = [dom.lx * (0.2 + 0.2 * (i % 4)), dom.ly * (0.3 + 0.4 * (i // 4))]
+        sensors[f"sensor_{i}"] = spec
+    return base.with_overrides({"name": "bench_large", "mesh.nx": LARGE_N,
+                                "mesh.ny": LARGE_N, "sensors": sensors})
+
+
+def bench_paper(steps: int, warmup: int, solve_reps: int, rounds: int = 10) -> dict[str, Any]:
+    """Paper steps, timed one by one; the solve is timed in ``rounds`` bursts interleaved with
+    the steps, so that both see the same machine (the ratio stays fair under a varying load)."""
+    sc = load_scenario("paper")
+    Loop(sc).run(warmup)
+    loop = Loop(sc)
+    loop.step()  # k = 0: the observer's reset, not a regular step
+    solver = Plant(sc)
+    chunks: list[dict[str, np.ndarray]] = []
+    solves: list[np.ndarray] = []
+    for r in range(rounds):
+        chunks.append(loop.run(steps * (r + 1) // rounds - steps * r // rounds))
+        solves.append(time_solve(solver, max(1, solve_reps // rounds), seed=r))
+    t = {key: np.concatenate([c[key] for c in chunks]) for key in chunks[0]}
+    solve = np.concatenate(solves)
+    return {"n_dofs": loop.disc.n, "sensors": len(sc.sensors), "steps": steps,
+            "step_us": stats(t["total"], 1e3),
+            "phase_us": {p: stats(t[p], 1e3)["median"] for p in PHASES},
+            "solve_us": stats(solve, 1e3), "column_solves": loop.column_solves(),
+            "alive_end": loop.alive()}
+
+
+def bench_large(steps: int, warmup: int, solve_reps: int) -> dict[str, Any]:
+    t0 = time.perf_counter()
+    sc = large_scenario()
+    loop = Loop(sc)
+    build_s = time.perf_counter() - t0
+    loop.run(warmup + 1)
+    cols_before = loop.column_solves()
+    rounds = 4
+    chunks, solves = [], []
+    for r in range(rounds):
+        chunks.append(loop.run(steps * (r + 1) // rounds - steps * r // rounds))
+        solves.append(time_solve(loop.plant, max(1, solve_reps // rounds), seed=r))
+    t = {key: np.concatenate([c[key] for c in chunks]) for key in chunks[0]}
+    solve = np.concatenate(solves)
+    rss_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    return {"n_dofs": loop.disc.n, "sensors": len(sc.sensors), "steps": steps,
+            "build_s": build_s, "step_ms": stats(t["total"], 1e6),
+            "phase_ms": {p: stats(t[p], 1e6)["median"] for p in PHASES},
+            "solve_ms": stats(solve, 1e6), "column_solves": loop.column_solves(),
+            "column_solves_timed": loop.column_solves() - cols_before,
+            "alive_end": loop.alive(), "peak_rss_mb": rss_kb / 1024.0}
+
+
+def run_large_child(args: argparse.Namespace) -> dict[str, Any]:
+    """bench_large in a fresh interpreter; its own peak RSS."""
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--large-child",
+           "--large-steps", str(args.large_steps), "--large-warmup", str(args.large_warmup)]
+    env = dict(os.environ)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env,
+                          check=False)
+    if proc.returncode != 0:
+        sys.stderr.write(proc.stderr)
+        raise SystemExit(f"large-scenario subprocess failed (exit {proc.returncode})")
+    out: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    return out
+
+
+# --------------------------------------------------------------------------- profile
+
+
+def profile_paper(steps: int, warmup: int, top: int) -> list[dict[str, Any]]:
+    """cProfile of ``steps`` paper steps (after warm-up); top functions by own time."""
+    sc = load_scenario("paper")
+    Loop(sc).run(warmup)
+    loop = Loop(sc)
+    loop.step()
+    prof = cProfile.Profile()
+    prof.enable()
+    for _ in range(steps):
+        loop.step()
+    prof.disable()
+    st = pstats.Stats(prof)
+    raw: dict[Any, Any] = st.stats  # type: ignore[attr-defined]
+    rows = []
+    for (file, line, func), (_cc, nc, tt, ct, _callers) in raw.items():
+        where = f"{Path(file).name}:{line}" if line else file
+        rows.append({"function": f"{func} ({where})", "calls_per_step": nc / steps,
+                     "own_us": 1e6 * tt / steps, "cum_us": 1e6 * ct / steps})
+    rows.sort(key=lambda r: -r["own_us"])
+    total = sum(r["own_us"] for r in rows)
+    print(f"\ncProfile of {steps} paper steps: {total:.1f} us/step under the profiler "
+          f"(profiler overhead inflates small calls)")
+    print(f"{'own us':>8} {'cum us':>8} {'calls':>6}  function")
+    for r in rows[:top]:
+        print(f"{r['own_us']:8.1f} {r['cum_us']:8.1f} {r['calls_per_step']:6.1f}  "
+              f"{r['function']}")
+    by_cum = sorted(rows, key=lambda r: -r["cum_us"])
+    print(f"\ntop {top} by cumulative time (us/step):")
+    for r in by_cum[:top]:
+        print(f"{r['cum_us']:8.1f} {r['calls_per_step']:6.1f}  {r['function']}")
+    return rows[:top]
+
+
+def time_call(f: Callable[[], object], reps: int = 1000, rounds: int = 3) -> float:
+    """us of ``f()``: the smallest of ``rounds`` medians of ``reps`` calls (each after 20
+    untimed), so a burst of load from other processes does not decide the figure."""
+    clock = time.perf_counter_ns
+    best = math.inf
+    for _ in range(rounds):
+        for _ in range(20):
+            f()
+        out = np.empty(reps, dtype=np.int64)
+        for i in range(reps):
+            t0 = clock()
+            f()
+            out[i] = clock() - t0
+        best = min(best, float(np.median(out)) / 1e3)
+    return best
+
+
+def components_paper(warmup: int) -> dict[str, float | None]:
+    """us (best of 3 medians) of the calls a paper step is made of, one at a time and without
+    the profiler's overhead, on the state reached after ``warmup`` steps. A call whose API has
+    changed is reported as None rather than failing the benchmark."""
+    sc = load_scenario("paper")
+    loop = Loop(sc)
+    for _ in range(max(warmup, 2)):
+        loop.step()
+    plant, obs, disc = loop.plant, loop.observer, loop.disc
+    meas = plant.measurements()
+    truth = plant.field()
+    u = plant.u.copy()
+    x, y = (float(v) for v in meas.positions[0])
+    spec = sc.sensors[0]
+    inj = obs.injection(meas.positions, meas.values)
+    integ = obs.integrator
+    lu = plant.integrator.factorization.lu
+    veh = plant.vehicles[0]
+    cmd = np.array([0.1, -0.1])
+
+    def vehicle_step() -> None:
+        pos, vel = veh.position, veh.velocity
+        veh.step(cmd, plant.dt)
+        veh.position, veh.velocity = pos, vel
+
+    def advance(injection: Injection | None) -> Callable[[], None]:
+        def f() -> None:  # one observer step, then its state put back
+            state = (integ.u, integ._u_prev, integ._g, integ._inj, integ.steps)
+            integ.advance(disc.load(0.5, source=False), injection)
+            integ.u, integ._u_prev, integ._g, integ._inj, integ.steps = state
+        return f
+
+    calls: dict[str, Callable[[], object]] = {
+        f"SuperLU.solve (n={disc.n})": lambda: lu.solve(u),
+        "Integrator.advance, 1-sensor Woodbury": advance(inj),
+        "Integrator.advance, no injection": advance(None),
+        "Factorization.columns (cached)": lambda: integ.factorization.columns(inj.stencils[0].dofs),
+        "Discretization.load(t)": lambda: disc.load(0.5),
+        "Discretization.load(t, source=False)": lambda: disc.load(0.5, source=False),
+        "pde.source_f.scalar(t) (a constant)": lambda: disc.source_f.scalar(t=0.5),
+        "Discretization.l2_norm (x3 per step)": lambda: disc.l2_norm(u),
+        "M @ u (scipy csr)": lambda: disc.M @ u,
+        "mesh.to_full (x3 per step)": lambda: disc.mesh.to_full(u),
+        "sensor_stencil (x2 per step)": lambda: sensor_stencil(disc, spec, x, y),
+        "Observer.injection": lambda: obs.injection(meas.positions, meas.values),
+        "Plant.measurements": plant.measurements,
+        "Vehicle.step": vehicle_step,
+        "mesh.gradient_at": lambda: disc.mesh.gradient_at(truth, x, y),
+    }
+    out: dict[str, float | None] = {}
+    for name, f in calls.items():
+        try:
+            out[name] = time_call(f)
+        except Exception:  # the API changed under the benchmark
+            out[name] = None
+    return out
+
+
+# --------------------------------------------------------------------------- report
+
+
+def rounded(obj: Any, digits: int = 4) -> Any:
+    """Floats rounded to ``digits`` decimals, recursively (for the JSON line)."""
+    if isinstance(obj, float):
+        return round(obj, digits)
+    if isinstance(obj, dict):
+        return {k: rounded(v, digits) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [rounded(v, digits) for v in obj]
+    return obj
+
+
+def table(rows: list[tuple[str, str, str, str]]) -> str:
+    head = ("figure", "measured", "goal", "ok")
+    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(4)]
+    line = "  ".join("-" * w for w in widths)
+
+    def fmt(r: tuple[str, ...]) -> str:
+        return "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
+                         for i, (c, w) in enumerate(zip(r, widths, strict=True)))
+
+    return "\n".join([fmt(head), line, *(fmt(r) for r in rows)])
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=1000, help="timed paper steps")
+    ap.add_argument("--warmup", type=int, default=100, help="paper warm-up steps")
+    ap.add_argument("--large-steps", type=int, default=200, help="timed large steps")
+    ap.add_argument("--large-warmup", type=int, default=10, help="large warm-up steps")
+    ap.add_argument("--solve-reps", type=int, default=2000, help="timed solves (paper)")
+    ap.add_argument("--profile", action="store_true", help="also cProfile the paper step")
+    ap.add_argument("--top", type=int, default=10, help="functions in the profile")
+    ap.add_argument("--large-child", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+
+    if args.large_child:
+        print(json.dumps(bench_large(args.large_steps, args.large_warmup, 200)))
+        return 0
+
+    t_start = time.perf_counter()
+    load_before = os.getloadavg()[0]
+    large = run_large_child(args)  # first, while the machine is otherwise idle
+    paper = bench_paper(args.steps, args.warmup, args.solve_reps)
+
+    fig: dict[str, Any] = {
+        "paper_step_us": paper["step_us"]["median"],
+        "paper_step_p90_us": paper["step_us"]["p90"],
+        "paper_solve_us": paper["solve_us"]["median"],
+        "step_to_solve_ratio": paper["step_us"]["median"] / paper["solve_us"]["median"],
+        "paper_phase_us": paper["phase_us"],
+        "paper_n_dofs": paper["n_dofs"],
+        "column_solves": paper["column_solves"],
+        "large_step_ms": large["step_ms"]["median"],
+        "large_step_p90_ms": large["step_ms"]["p90"],
+        "large_solve_ms": large["solve_ms"]["median"],
+        "large_step_to_solve_ratio": large["step_ms"]["median"] / large["solve_ms"]["median"],
+        "large_phase_ms": large["phase_ms"],
+        "large_peak_rss_mb": large["peak_rss_mb"],
+        "large_n_dofs": large["n_dofs"],
+        "large_sensors": large["sensors"],
+        "large_alive_end": large["alive_end"],
+        "large_column_solves": large["column_solves"],
+        "large_column_solves_timed": large["column_solves_timed"],
+        "large_build_s": large["build_s"],
+    }
+    for key, (goal, _unit) in GOALS.items():
+        fig[key.rsplit("_", 1)[0] + "_ok"] = bool(fig[key] <= goal)
+    fig["goals"] = {k: g for k, (g, _u) in GOALS.items()}
+    fig["env"] = {"python": platform.python_version(), "numpy": np.__version__,
+                  "scipy": scipy.__version__, "cpus": os.cpu_count(),
+                  "paper_steps": args.steps, "large_steps": args.large_steps,
+                  "loadavg_1min_before": load_before}
+
+    def ok(key: str) -> str:
+        return "yes" if fig[key.rsplit("_", 1)[0] + "_ok"] else "NO"
+
+    rows = [
+        ("paper step, median", f"{fig['paper_step_us']:.1f} us", "<= 100 us", ok("paper_step_us")),
+        ("paper step, p90", f"{fig['paper_step_p90_us']:.1f} us", "", ""),
+        *((f"  {p}", f"{v:.1f} us", "", "") for p, v in paper["phase_us"].items()),
+        (f"paper solve (n={paper['n_dofs']}), median", f"{fig['paper_solve_us']:.2f} us",
+         "", ""),
+        ("paper step / solve", f"{fig['step_to_solve_ratio']:.1f}", "", ""),
+        ("paper column solves", str(fig["column_solves"]), "", ""),
+        ("large step, median", f"{fig['large_step_ms']:.2f} ms", "<= 5 ms", ok("large_step_ms")),
+        ("large step, p90", f"{fig['large_step_p90_ms']:.2f} ms", "", ""),
+        *((f"  {p}", f"{v:.3f} ms", "", "") for p, v in large["phase_ms"].items()),
+        (f"large solve (n={large['n_dofs']}), median", f"{fig['large_solve_ms']:.3f} ms",
+         "", ""),
+        ("large step / solve", f"{fig['large_step_to_solve_ratio']:.1f}", "", ""),
+        ("large peak RSS", f"{fig['large_peak_rss_mb']:.0f} MB", "<= 400 MB",
+         ok("large_peak_rss_mb")),
+        ("large column solves (timed)", f"{large['column_solves']} "
+         f"({large['column_solves_timed']})", "", ""),
+        ("large sensors alive at end", f"{large['alive_end']}/{large['sensors']}", "", ""),
+    ]
+    print(f"hazard_core step benchmark (python {fig['env']['python']}, numpy "
+          f"{fig['env']['numpy']}, scipy {fig['env']['scipy']}, {os.cpu_count()} cpus)")
+    print(f"paper: {paper['n_dofs']} dofs, {paper['sensors']} sensor, {args.steps} steps; "
+          f"large: {large['n_dofs']} dofs, {large['sensors']} sensors, {args.large_steps} "
+          f"steps (subprocess, built in {large['build_s']:.2f} s)\n")
+    print(table(rows))
+    if load_before > 0.5:
+        print(f"\nwarning: 1-min load average was {load_before:.2f} before the run; other "
+              "processes share the cores, so the times are inflated")
+    if args.profile:
+        prof = profile_paper(args.steps, args.warmup, args.top)
+        fig["profile_top"] = rounded(prof, 2)
+        comp = components_paper(args.warmup)
+        print("\nparts of a paper step, timed alone (us, best of 3 medians, no profiler):")
+        for name, v in comp.items():
+            print(f"{'n/a' if v is None else f'{v:8.2f}':>8}  {name}")
+        fig["paper_components_us"] = comp
+    fig["wall_s"] = time.perf_counter() - t_start
+    print(f"\ntotal {fig['wall_s']:.1f} s")
+    print(json.dumps(rounded(fig)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
