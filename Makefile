@@ -32,16 +32,16 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 test: build lint
-	source $(BIN)/activate && python -m pytest -q
+	source $(BIN)/activate && source install/setup.bash && python -m pytest -q
 
 study: build
-	$(BIN)/python -m hazard_core.study paper
+	source $(BIN)/activate && source install/setup.bash && python -m hazard_core.study paper
 
 demo: build
 	source $(BIN)/activate && source install/setup.bash && hazard run paper
 
 bench: build
-	$(BIN)/python bench/core.py
+	source $(BIN)/activate && source install/setup.bash && python bench/core.py && python bench/graph.py
 
 clean:
 	rm -rf build install log

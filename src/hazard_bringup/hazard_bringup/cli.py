@@ -33,7 +33,7 @@ import yaml
 from hazard_bringup.graph import GraphError, NodeGraph, describe_exit
 from hazard_core.errors import HazardCoreError
 from hazard_core.scenario import Scenario, load_scenario, scenario_from_dict
-from hazard_core.study import event_table
+from hazard_core.study import event_table, write_plot
 
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 
@@ -84,7 +84,8 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     path.write_text(yaml.safe_dump(scn.to_dict(), sort_keys=False))
     common = ["-p", f"scenario:={path}"]
     params = {
-        "plant": [*common, "-p", f"mode:={args.mode}", "-p", f"rate:={float(args.rate)}"],
+        "plant": [*common, "-p", f"mode:={args.mode}", "-p", f"rate:={float(args.rate)}",
+                  "-p", "min_clock_subscribers:=3"],
         "observer": [*common, "-p", "use_sim_time:=true"],
         "guidance": [*common, "-p", "use_sim_time:=true"],
     }
@@ -141,6 +142,8 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
         "startup_s": (monitor.first_clock_wall or t0) - t0,
         "run_s": (monitor.done_wall or time.monotonic()) - t0,
         "cycle_ms": 1e3 * cycles[len(cycles) // 2] if cycles else math.nan,
+        "rate": monitor.rate,
+        "steps": scn.time.steps,
     }
     return monitor.record(), timing
 
@@ -160,6 +163,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--domain-id", type=int, help="ROS domain (default: a random free one)")
     r.add_argument("--json", action="store_true", help="print the JSON of hazard_core.study")
     r.add_argument("--log-dir", help="keep the nodes' logs here")
+    r.add_argument("--plot", metavar="FILE.svg", help="also write mass and L2 error plots")
     r.add_argument("--stall-timeout", type=float, default=20.0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if not (args.rate > 0 and math.isfinite(args.rate)):
@@ -197,6 +201,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         rclpy.try_shutdown()
     name = scenarios[policies[0]].name
+    if args.plot:
+        write_plot(args.plot, scenarios[policies[0]], runs)
     if args.json:
         print(json.dumps({"scenario": name, "runs": runs, "timing": timings}))
     else:

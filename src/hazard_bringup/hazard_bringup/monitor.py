@@ -8,6 +8,7 @@ the diagnostics of the last step (t_end) have arrived.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Any
 
@@ -36,6 +37,7 @@ class RunMonitor(Node):
         self.l2: dict[int, float] = {}
         self.clock_ns = -1
         self.first_clock_wall: float | None = None
+        self._first_clock = self._last_clock = (0.0, 0)
         self.diag_wall: list[float] = []
         self.done_wall: float | None = None
         self.bad = 0
@@ -50,9 +52,22 @@ class RunMonitor(Node):
         return self.done_wall is not None and self.scenario.time.steps in self.l2
 
     def _on_clock(self, msg: Clock) -> None:
-        self.clock_ns = max(self.clock_ns, codecs.decode_clock(msg))
+        ns = codecs.decode_clock(msg)
+        now = time.monotonic()
         if self.first_clock_wall is None:
-            self.first_clock_wall = time.monotonic()
+            self.first_clock_wall = now
+            self._first_clock = (now, ns)
+        if ns > self.clock_ns:
+            self.clock_ns = ns
+            self._last_clock = (now, ns)
+
+    @property
+    def rate(self) -> float:
+        """Measured sim seconds per wall second between the first and the latest /clock."""
+        if self.first_clock_wall is None:
+            return math.nan
+        (w0, c0), (w1, c1) = self._first_clock, self._last_clock
+        return (c1 - c0) / 1e9 / (w1 - w0) if w1 > w0 else math.nan
 
     def _on_l2(self, msg: Vector3Stamped) -> None:
         try:

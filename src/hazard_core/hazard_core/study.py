@@ -3,6 +3,7 @@
     python -m hazard_core.study paper                 # event-time table vs the paper, L2 errors
     python -m hazard_core.study paper --json          # the same as one JSON document
     python -m hazard_core.study paper --robustness    # spread of event times under perturbation
+    python -m hazard_core.study paper --plot out.svg  # also the mass and L2 error figures
 
 The scenario may be ``paper`` or a YAML path. Both policies (binary, ternary) run unless
 ``--policy`` picks one. The JSON schema (also used by ``hazard run --json``)::
@@ -24,9 +25,11 @@ import json
 import math
 import sys
 from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 from hazard_core.errors import HazardCoreError
+from hazard_core.plot import study_svg
 from hazard_core.scenario import Scenario, load_scenario
 from hazard_core.simulation import TrajectoryRecorder, sample_every, simulate
 
@@ -184,6 +187,13 @@ def robustness_table(rob: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def write_plot(path: str, scenario: Scenario, runs: Mapping[str, Mapping[str, Any]]) -> None:
+    """Write the mass / L2-error figure of ``runs`` (an SVG file)."""
+    g = scenario.sensors[0].guidance
+    Path(path).write_text(study_svg(runs, g.m_thresh, g.m_max, g.eps, scenario.time.t_end,
+                                    scenario.name))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m hazard_core.study", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -192,6 +202,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print one JSON document")
     ap.add_argument("--robustness", action="store_true",
                     help="event-time spread under +-1%% perturbations and dt/2")
+    ap.add_argument("--plot", metavar="FILE.svg", help="also write mass and L2 error plots")
     args = ap.parse_args(argv)
     try:
         scenario = load_scenario(args.scenario)
@@ -213,6 +224,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         runs[policy] = run_policy(scenario, policy, progress=show if tty else None)
         if tty:
             print(file=sys.stderr)
+    if args.plot:
+        write_plot(args.plot, scenario, runs)
     if args.json:
         print(json.dumps({"scenario": scenario.name, "runs": runs}))
     else:

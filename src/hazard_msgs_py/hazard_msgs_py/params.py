@@ -108,12 +108,15 @@ NODE_SPECS: dict[str, tuple[Spec, ...]] = {
         Spec("command_timeout", "Realtime: a command older than this stops the vehicle", "s",
              0.0, math.inf),
         Spec("odom_every", "Publish odometry every N steps", "", 1, 1000000),
+        Spec("min_clock_subscribers", "Start only once this many nodes subscribe /clock "
+             "(hazard run: 3, the observer, the guidance and its monitor)", "", 0, 1000),
     ),
     "observer": (),
     "guidance": (),
 }
 NODE_DEFAULTS: dict[str, dict[str, Any]] = {
-    "plant": {"mode": "lockstep", "rate": 1.0, "command_timeout": 0.5, "odom_every": 1},
+    "plant": {"mode": "lockstep", "rate": 1.0, "command_timeout": 0.5, "odom_every": 1,
+              "min_clock_subscribers": 0},
     "observer": {},
     "guidance": {},
 }
@@ -186,8 +189,10 @@ def _check_setting(node: str, key: str, value: Any) -> Any:
     assert spec is not None
     lo = spec.lo if spec.lo is not None else -math.inf
     hi = spec.hi if spec.hi is not None else math.inf
-    if not (lo < value <= hi) or not math.isfinite(value):
-        raise ParameterError(f"parameter '{key}' = {value!r}: allowed ({lo:g}, {hi:g}]")
+    lo_ok = value >= lo if isinstance(default, int) else value > lo
+    if not (lo_ok and value <= hi) or not math.isfinite(value):
+        bracket = "[" if isinstance(default, int) else "("
+        raise ParameterError(f"parameter '{key}' = {value!r}: allowed {bracket}{lo:g}, {hi:g}]")
     return type(default)(value)
 
 
@@ -218,8 +223,11 @@ def markdown_table(node_specs: Mapping[str, Sequence[Spec]] = NODE_SPECS) -> str
     def rng(s: Spec) -> str:
         if s.lo is None:
             return ""
-        hi = "inf" if s.hi is None or math.isinf(s.hi) else f"{s.hi:g}"
-        return f"({s.lo:g}, {hi}]"
+        if isinstance(s.lo, int) and isinstance(s.hi, int):
+            return f"[{s.lo}, {s.hi}]"
+        if s.hi is None or math.isinf(s.hi):
+            return f"({s.lo:g}, inf)"
+        return f"({s.lo:g}, {s.hi:g}]"
 
     for node, specs in node_specs.items():
         for s in specs:

@@ -13,6 +13,7 @@ Publishes, at every step k (stamp t_k = k dt, sim time): ``/clock``, each sensor
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -31,6 +32,9 @@ from hazard_msgs_py.names import Topics
 from hazard_msgs_py.runtime import configure, run
 
 
+MAX_CATCH_UP = 10  # realtime: at most this many steps per timer tick
+
+
 class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__("plant")
@@ -40,6 +44,7 @@ class PlantNode(Node):
         self.rate = float(settings["rate"])
         self.command_timeout = float(settings["command_timeout"])
         self.odom_every = int(settings["odom_every"])
+        self.min_clock_subscribers = int(settings["min_clock_subscribers"])
         self.core = Plant(scenario)
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
@@ -72,11 +77,13 @@ class PlantNode(Node):
 
     # ---------------------------------------------------------------- start gate
     def _check_gate(self) -> None:
-        """Start once the graph is connected: a publisher on every cmd_vel (the guidance) and
-        a subscriber on the field (the observer). Late joiners still get the first cycles
-        (TRANSIENT_LOCAL), but volatile listeners such as /diagnostics recorders do not."""
+        """Start once the graph is connected: a publisher on every cmd_vel (the guidance), a
+        subscriber on the field (the observer) and ``min_clock_subscribers`` on /clock. Late
+        joiners of the lockstep topics still get the first cycles (TRANSIENT_LOCAL), but a
+        volatile /clock listener would miss them."""
         ready = (all(sub.get_publisher_count() > 0 for sub in self._cmd_subs)
-                 and self.pub_field.get_subscription_count() > 0)
+                 and self.pub_field.get_subscription_count() > 0
+                 and self.pub_clock.get_subscription_count() >= self.min_clock_subscribers)
         if not ready:
             waited = (self.get_clock().now() - self._gate_since).nanoseconds / 1e9
             if waited > 5.0:
@@ -88,7 +95,11 @@ class PlantNode(Node):
         self.started = True
         self._publish()
         if self.mode == "realtime":
+            self._rebase()
             self._timer = self.create_timer(self.scenario.time.dt / self.rate, self._on_timer)
+
+    def _rebase(self) -> None:
+        self._wall0, self._k0 = time.monotonic(), self.core.k
 
     # ---------------------------------------------------------------- publishing
     def _publish(self) -> None:
@@ -149,16 +160,23 @@ class PlantNode(Node):
             self._publish()
 
     def _on_timer(self) -> None:
+        """Realtime: step as often as the wall clock asks (sim = rate x wall since start),
+        catching up at most ``MAX_CATCH_UP`` steps per tick when a tick came late."""
         if self.done:
             return
-        now = self.core.k * self.dt_ns
+        wall = time.monotonic() - self._wall0
+        due = int(self._k0 + wall * self.rate / self.scenario.time.dt + 1e-9)
         timeout_ns = codecs.ns_from_seconds(self.command_timeout)
-        cmds = np.zeros((len(self.names), 2))
-        for i, latest in enumerate(self._latest):
-            if latest is not None and now - latest[0] <= timeout_ns:
-                cmds[i] = (latest[1], latest[2])
-        self.core.step(cmds)
-        self._publish()
+        for _ in range(min(due - self.core.k, MAX_CATCH_UP)):
+            now = self.core.k * self.dt_ns
+            cmds = np.zeros((len(self.names), 2))
+            for i, latest in enumerate(self._latest):
+                if latest is not None and now - latest[0] <= timeout_ns:
+                    cmds[i] = (latest[1], latest[2])
+            self.core.step(cmds)
+            self._publish()
+            if self.done:
+                break
 
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
         for p in params:
@@ -168,8 +186,10 @@ class PlantNode(Node):
                     return SetParametersResult(successful=False,
                                                reason="rate: allowed (0, 1000]")
                 self.rate = value
-                self._timer.timer_period_ns = int(self.scenario.time.dt / value * 1e9)
-                self._timer.reset()
+                if self.started:
+                    self._rebase()
+                    self._timer.timer_period_ns = int(self.scenario.time.dt / value * 1e9)
+                    self._timer.reset()
         return SetParametersResult(successful=True)
 
 

@@ -1,0 +1,28 @@
+"""The README stays true: its parameter table is the one the code declares, and the installed
+paper params file is the paper scenario."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import yaml
+from hazard_core.scenario import load_scenario
+from hazard_msgs_py.params import markdown_table, params_yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_readme_parameter_table_is_the_declared_one() -> None:
+    readme = (ROOT / "README.md").read_text()
+    assert markdown_table() in readme, (
+        "README parameter table is stale: paste `python -m hazard_msgs_py.params`")
+
+
+def test_readme_gives_the_two_setup_commands() -> None:
+    readme = (ROOT / "README.md").read_text()
+    assert "make demo" in readme and "make test" in readme
+
+
+def test_shipped_params_file_is_the_paper_scenario() -> None:
+    shipped = (ROOT / "src/hazard_plant/config/paper.yaml").read_text()
+    assert yaml.safe_load(shipped) == yaml.safe_load(params_yaml(load_scenario("paper")))
