@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import yaml
+
 from hazard_core.scenario import load_scenario
 from hazard_msgs_py.params import markdown_table, params_yaml
 

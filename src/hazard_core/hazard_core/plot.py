@@ -52,7 +52,7 @@ def _panel(x0: float, y0: float, title: str, xlabel: str, ylabel: str,
                    'stroke="#999" stroke-dasharray="4 3"/>')
         out.append(f'<text x="{px(t_end) - 4}" y="{py(v) - 3}" text-anchor="end" '
                    f'font-size="10" fill="#666">{escape(label)}</text>')
-    for name, ts, vals, color in series:
+    for _name, ts, vals, color in series:
         pts = " ".join(f"{px(t):.1f},{py(v):.1f}" for t, v in zip(ts, vals, strict=True)
                        if math.isfinite(v))
         out.append(f'<polyline points="{pts}" fill="none" stroke="{color}" stroke-width="1.8"/>')

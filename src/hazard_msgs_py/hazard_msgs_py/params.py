@@ -40,8 +40,8 @@ class Spec:
     pattern: str
     description: str
     units: str = ""
-    lo: float | None = None
-    hi: float | None = None
+    lo: int | float | None = None
+    hi: int | float | None = None
     read_only: bool = True
 
 

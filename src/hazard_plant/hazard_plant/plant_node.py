@@ -31,7 +31,6 @@ from hazard_msgs_py.codecs import CodecError
 from hazard_msgs_py.names import Topics
 from hazard_msgs_py.runtime import configure, run
 
-
 MAX_CATCH_UP = 10  # realtime: at most this many steps per timer tick
 
 
