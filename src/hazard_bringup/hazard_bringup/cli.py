@@ -25,6 +25,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -135,8 +136,9 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     if missing:
         raise RunFailedError(f"the run monitor missed the health of {len(missing)} step(s) "
                         f"(first: step {missing[0]}); the record would be incomplete")
-    walls = monitor.diag_wall
-    cycles = [b - a for a, b in itertools.pairwise(walls)]
+    # /clock ticks once per step, live (volatile; the plant waits for our subscription), so
+    # their spacing is the cycle; /diagnostics may arrive in bursts of stored history.
+    cycles = [b - a for a, b in itertools.pairwise(monitor.clock_wall)]
     cycles.sort()
     timing = {
         "startup_s": (monitor.first_clock_wall or t0) - t0,
@@ -181,6 +183,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     domain = args.domain_id if args.domain_id is not None else random.randint(100, 230)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    # Fast discovery for a graph that starts all at once, unless the user has a profile.
+    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
+                          str(resources.files("hazard_bringup") / "fastdds_discovery.xml"))
     import rclpy
 
     rclpy.init(args=[], domain_id=domain)

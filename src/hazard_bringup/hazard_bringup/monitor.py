@@ -38,7 +38,7 @@ class RunMonitor(Node):
         self.clock_ns = -1
         self.first_clock_wall: float | None = None
         self._first_clock = self._last_clock = (0.0, 0)
-        self.diag_wall: list[float] = []
+        self.clock_wall: list[float] = []  # wall time of each new /clock tick (one per step)
         self.done_wall: float | None = None
         self.bad = 0
         self.create_subscription(DiagnosticArray, Topics.DIAGNOSTICS, self._on_diag,
@@ -60,6 +60,7 @@ class RunMonitor(Node):
         if ns > self.clock_ns:
             self.clock_ns = ns
             self._last_clock = (now, ns)
+            self.clock_wall.append(now)
 
     @property
     def rate(self) -> float:
@@ -92,7 +93,6 @@ class RunMonitor(Node):
         k = round(stamp / self.dt_ns)
         if k in self.mass:
             return  # replayed
-        self.diag_wall.append(time.monotonic())
         for n in self.names:
             for t, mode, m in by_name[n].events:
                 self.events[n].append({"t": t, "mode": mode, "m": m})

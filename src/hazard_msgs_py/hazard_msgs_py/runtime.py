@@ -22,7 +22,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     ParameterType,
 )
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.utilities import try_shutdown
 
@@ -99,7 +99,9 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
     code = 0
     try:
         node = factory()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
     except ConfigError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         code = EXIT_CONFIG

@@ -84,8 +84,9 @@ class ObserverNode(Node):
             except ValueError as exc:
                 self._bad("measurements", exc)
                 continue
-            self.pub_est.publish(codecs.encode_field(self.mesh.x_nodes, self.mesh.y_nodes,
-                                                     out.estimate, stamp))
+            if self.pub_est.get_subscription_count() > 0:  # encode only for a listener
+                self.pub_est.publish(codecs.encode_field(self.mesh.x_nodes, self.mesh.y_nodes,
+                                                         out.estimate, stamp))
             assert out.error is not None
             self.pub_err.publish(codecs.encode_field(self.mesh.x_nodes, self.mesh.y_nodes,
                                                      out.error, stamp))
