@@ -64,11 +64,14 @@ def main() -> None:
     ap.add_argument("--starts", type=int, default=6)
     ap.add_argument("--iters", type=int, default=150)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--x0", help="comma-separated first start (same order as the output)")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     lo = np.array([5.0, 0.2, 0.1, 0.04, 0.0, 0.1, 0.1, 0.05])
-    hi = np.array([60.0, 0.9, 0.8, 0.2, 0.5, 0.9, 0.9, 0.8])
+    hi = np.array([60.0, 0.9, 0.8, 0.2, 1.5, 0.9, 0.9, 0.8])
     starts = [list(lo + (hi - lo) * rng.random(len(lo))) for _ in range(args.starts)]
+    if args.x0:
+        starts[0] = [float(v) for v in args.x0.split(",")]
     with ProcessPoolExecutor(max_workers=2) as ex:
         results = list(ex.map(search, starts, [args.iters] * len(starts)))
     results.sort()
