@@ -67,3 +67,41 @@ def _numpy_errors_raise(request: pytest.FixtureRequest) -> Iterator[None]:
         return
     with np.errstate(over="raise", divide="raise", invalid="raise"):
         yield
+
+
+# ------------------------------------------------------------------------------------------
+# Node-graph tests (tests/test_graph.py, tests/test_nodes_cli.py); helpers in graph_helpers.py
+# ------------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def domain_id() -> int:
+    """A ROS_DOMAIN_ID of this test alone (1..232)."""
+    from graph_helpers import next_domain_id
+
+    return next_domain_id()
+
+
+@pytest.fixture
+def launcher(tmp_path: Any) -> Iterator[Any]:
+    """Starts processes (``launcher.node``, ``.graph``, ``.start``) and stops every one of
+    them at the end of the test: SIGINT to its process group, then SIGKILL."""
+    from graph_helpers import Launcher
+
+    launch = Launcher(tmp_path / "logs")
+    try:
+        yield launch
+    finally:
+        launch.close()
+
+
+@pytest.fixture
+def probe(domain_id: int) -> Iterator[Any]:
+    """An in-test ROS node on the test's domain, on its own rclpy Context (shut down after)."""
+    from graph_helpers import Probe
+
+    node = Probe(domain_id)
+    try:
+        yield node
+    finally:
+        node.close()

@@ -168,10 +168,11 @@ def test_qos_profiles() -> None:
 
     assert qos.LOCKSTEP.reliability == ReliabilityPolicy.RELIABLE
     assert qos.LOCKSTEP.history == HistoryPolicy.KEEP_LAST
-    assert qos.LOCKSTEP.depth == 100
+    assert qos.LOCKSTEP.depth == 1000
+    assert qos.FIELDS.depth == 100
     assert qos.LOCKSTEP.durability == DurabilityPolicy.TRANSIENT_LOCAL
     assert qos.DIAGNOSTICS.reliability == ReliabilityPolicy.RELIABLE
-    assert qos.DIAGNOSTICS.depth == 1000
+    assert qos.DIAGNOSTICS.depth == 5000
     assert qos.DIAGNOSTICS.durability == DurabilityPolicy.TRANSIENT_LOCAL
     assert qos.CLOCK.durability == DurabilityPolicy.VOLATILE
 

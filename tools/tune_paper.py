@@ -37,7 +37,20 @@ def overrides(v: np.ndarray) -> dict[str, object]:
     return out
 
 
+# Fixed +-1 % directions for the robust cost: a fit whose events flip when the chosen
+# values move by 1 % (or are rounded) reproduces nothing, so --robust averages the residuals
+# over the fit and these two perturbed copies of it.
+DIRECTIONS = np.random.default_rng(12345).choice([-0.01, 0.01], size=(2, len(KEYS)))
+ROBUST = False
+
+
 def cost(v: np.ndarray) -> float:
+    if not ROBUST:
+        return single_cost(v)
+    return float(np.mean([single_cost(v)] + [single_cost(v * (1 + d)) for d in DIRECTIONS]))
+
+
+def single_cost(v: np.ndarray) -> float:
     try:
         scn = load_scenario("paper").with_overrides(overrides(v))
     except (ScenarioError, ValueError):
@@ -53,7 +66,9 @@ def cost(v: np.ndarray) -> float:
     return total
 
 
-def search(x0: list[float], iters: int) -> tuple[float, list[float]]:
+def search(x0: list[float], iters: int, robust: bool = False) -> tuple[float, list[float]]:
+    global ROBUST
+    ROBUST = robust
     res = minimize(cost, np.array(x0), method="Nelder-Mead",
                    options={"maxfev": iters, "xatol": 1e-3, "fatol": 1e-4, "adaptive": True})
     return float(res.fun), [float(x) for x in res.x]
@@ -65,15 +80,24 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=150)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--x0", help="comma-separated first start (same order as the output)")
+    ap.add_argument("--robust", action="store_true",
+                    help="average the cost over the fit and two +-1 %% perturbations of it")
+    ap.add_argument("--spread", type=float, default=1.0,
+                    help="random starts around --x0: relative spread (default: the full box)")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     lo = np.array([5.0, 0.2, 0.1, 0.04, 0.0, 0.1, 0.1, 0.05])
     hi = np.array([60.0, 0.9, 0.8, 0.2, 1.5, 0.9, 0.9, 0.8])
     starts = [list(lo + (hi - lo) * rng.random(len(lo))) for _ in range(args.starts)]
     if args.x0:
-        starts[0] = [float(v) for v in args.x0.split(",")]
+        x0 = np.array([float(v) for v in args.x0.split(",")])
+        starts[0] = list(x0)
+        if args.spread < 1.0:
+            for i in range(1, len(starts)):
+                starts[i] = list(x0 * (1 + args.spread * (2 * rng.random(len(x0)) - 1)))
     with ProcessPoolExecutor(max_workers=2) as ex:
-        results = list(ex.map(search, starts, [args.iters] * len(starts)))
+        results = list(ex.map(search, starts, [args.iters] * len(starts),
+                               [args.robust] * len(starts)))
     results.sort()
     for f, x in results:
         print(f"cost {f:9.4f}  " + " ".join(f"{v:.4f}" for v in x))

@@ -127,13 +127,14 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     finally:
         codes = graph.stop()
         executor.remove_node(monitor)
+        executor.shutdown()
         monitor.destroy_node()
     bad = {n: c for n, c in codes.items() if c not in (0, -2, 130)}
     if bad:
         name, code = next(iter(bad.items()))
         raise RunFailedError(f"node '{name}' did not stop cleanly ({describe_exit(code)})")
     missing = monitor.missing()
-    if missing:
+    if missing and args.mode == "lockstep":  # realtime may drop cycles by design
         raise RunFailedError(f"the run monitor missed the health of {len(missing)} step(s) "
                         f"(first: step {missing[0]}); the record would be incomplete")
     # /clock ticks once per step, live (volatile; the plant waits for our subscription), so
@@ -146,6 +147,7 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
         "cycle_ms": 1e3 * cycles[len(cycles) // 2] if cycles else math.nan,
         "rate": monitor.rate,
         "steps": scn.time.steps,
+        "missed_steps": len(missing),
     }
     return monitor.record(), timing
 

@@ -542,21 +542,10 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     rat = root.raw("rationale", {})
     if not isinstance(rat, Mapping) or not all(isinstance(v, str) for v in rat.values()):
         raise ScenarioError("rationale", rat, "a mapping of dotted key -> one-line reason")
-    for key in rat:
-        if not _has_path(root.out, str(key).split(".")):
-            raise ScenarioError(f"rationale.{key}", rat[key], "a reason for an existing key")
 
     return Scenario(name=name, description=description, domain=dom, mesh=mesh, pde=pde,
                     boundary=boundary, time=time, observer=observer, guidance=guidance,
                     sensors=tuple(sensors), rationale=dict(rat), source=root.out)
-
-
-def _has_path(data: Any, parts: list[str]) -> bool:
-    for p in parts:
-        if not isinstance(data, Mapping) or p not in data:
-            return False
-        data = data[p]
-    return True
 
 
 def builtin_scenarios() -> list[str]:

@@ -2,8 +2,9 @@
 
 For each stamp t_k it waits for every ``/<sensor>/measurement`` and ``/observer/error``, runs
 hazard_core.Guidance (mass of eq. (8), Table I or II, eqs. (10)-(14)) and publishes
-``/<sensor>/cmd_vel`` stamped t_k for every operative sensor (and a last zero command at the
-step a sensor becomes inoperative) and the sensors' health on ``/diagnostics``: level OK when
+``/<sensor>/cmd_vel`` stamped t_k for every sensor (zero for an inoperative one: its vehicle
+holds still, and the lockstep cycle still closes when every sensor is inoperative) and the
+sensors' health on ``/diagnostics``: level OK when
 sensitive, WARN neutral, ERROR averse, STALE inoperative, with mass, m_thresh, m_max, mode,
 life left and the step's located events.
 """
@@ -47,7 +48,7 @@ class GuidanceNode(Node):
         for n in self.names:
             self.create_subscription(PointCloud2, Topics.measurement(n),
                                      lambda msg, n=n: self._on_measurement(n, msg), qos.LOCKSTEP)
-        self.create_subscription(PointCloud2, Topics.OBSERVER_ERROR, self._on_error, qos.LOCKSTEP)
+        self.create_subscription(PointCloud2, Topics.OBSERVER_ERROR, self._on_error, qos.FIELDS)
         self.bad_messages = 0
         self.get_logger().info(
             f"guidance: {len(self.names)} sensor(s), policy {scenario.guidance.policy}")
@@ -84,16 +85,14 @@ class GuidanceNode(Node):
             assert isinstance(err, FieldData)
             positions = np.array([[m.x, m.y] for m in meas if isinstance(m, Measurement)])
             values = np.array([m.value for m in meas if isinstance(m, Measurement)])
-            was_operative = self.core.operative()
             try:
                 out = self.core.update(k, positions, values, err.values)
             except ValueError as exc:
                 self._bad("measurements", exc)
                 continue
-            for i, pub in enumerate(self.pub_cmd):
-                if was_operative[i]:
-                    vx, vy = out.commands[i]
-                    pub.publish(codecs.encode_cmd_vel(float(vx), float(vy), stamp))
+            for i, pub in enumerate(self.pub_cmd):  # inoperative sensors get zero: hold still
+                vx, vy = out.commands[i]
+                pub.publish(codecs.encode_cmd_vel(float(vx), float(vy), stamp))
             events: dict[str, list[tuple[float, str, float]]] = {n: [] for n in self.names}
             for name, ev in out.events:
                 events[name].append((ev.t, ev.mode.value, ev.m))

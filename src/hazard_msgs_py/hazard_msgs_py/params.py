@@ -102,7 +102,8 @@ SCENARIO_SPECS: tuple[Spec, ...] = (
 
 NODE_SPECS: dict[str, tuple[Spec, ...]] = {
     "plant": (
-        Spec("mode", "lockstep (wait for every live sensor's command) or realtime (wall timer)"),
+        Spec("mode", "lockstep (step once every sensor's command for the step is in) or "
+             "realtime (wall timer)"),
         Spec("rate", "Realtime: simulated seconds per wall second", "", 0.0, 1000.0,
              read_only=False),
         Spec("command_timeout", "Realtime: a command older than this stops the vehicle", "s",

@@ -18,23 +18,36 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-__all__ = ["CLOCK", "DIAGNOSTICS", "LOCKSTEP", "STREAM"]
+__all__ = ["CLOCK", "DIAGNOSTICS", "FIELDS", "LOCKSTEP", "STREAM"]
 
 LOCKSTEP: Final[QoSProfile] = QoSProfile(  # type: ignore[no-untyped-call]
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+)
+"""Measurements, commands and odometry (small messages, every step).
+
+RELIABLE because a lost message stalls the lockstep cycle (each node waits for all inputs of
+one stamp). KEEP_LAST 1000: a reliable KEEP_LAST writer drops samples a reader has not yet
+acknowledged once that many newer ones exist, so this is how far a slow listener (a recorder,
+a test probe, a loaded machine) may lag before it loses data; 1000 is a whole 10 s paper run.
+TRANSIENT_LOCAL so a node that is discovered late still gets the first cycles (no start-up
+race between three processes); the nodes key everything by stamp and drop stamps they have
+already passed, so replayed history is harmless.
+"""
+
+FIELDS: Final[QoSProfile] = QoSProfile(  # type: ignore[no-untyped-call]
     history=HistoryPolicy.KEEP_LAST,
     depth=100,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
     liveliness=LivelinessPolicy.AUTOMATIC,
 )
-"""Measurements, fields (truth, estimate, error), commands, L2 error and odometry.
-
-RELIABLE because a lost message stalls the lockstep cycle (each node waits for all inputs of
-one stamp); depth 100 gives a slow subscriber 100 cycles of slack before the writer drops;
-TRANSIENT_LOCAL so a node that is discovered late still gets the first cycles (no start-up
-race between three processes); the nodes key everything by stamp and drop stamps they have
-already passed, so replayed history is harmless.
-"""
+"""Fields (``/plant/field``, ``/observer/estimate``, ``/observer/error``): as
+:data:`LOCKSTEP` but KEEP_LAST 100, because a grid is large (22 x 22 nodes: 15 kB; 101 x 101:
+326 kB, so 100 of them are 33 MB of writer history)."""
 
 CLOCK: Final[QoSProfile] = QoSProfile(  # type: ignore[no-untyped-call]
     history=HistoryPolicy.KEEP_LAST,
@@ -53,15 +66,15 @@ RELIABLE subscribers, so ``use_sim_time`` nodes and bag recorders both receive t
 
 STREAM: Final[QoSProfile] = QoSProfile(  # type: ignore[no-untyped-call]
     history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
+    depth=5000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
     liveliness=LivelinessPolicy.AUTOMATIC,
 )
 """Small per-step records (``/observer/l2_error``, ``/diagnostics``): RELIABLE, KEEP_LAST
-1000, TRANSIENT_LOCAL. The writer keeps the last 1000 (about 1 s of a lockstep run, well under
-a MB) so a recorder that is discovered late or falls behind still gets every cycle; a
-TRANSIENT_LOCAL writer also serves the usual VOLATILE subscribers of these topics.
+5000, TRANSIENT_LOCAL. The writer keeps the last 5000 (a few MB at most) so a recorder that is
+discovered late or falls behind still gets every cycle of a run; a TRANSIENT_LOCAL writer also
+serves the usual VOLATILE subscribers of these topics.
 """
 
 DIAGNOSTICS: Final[QoSProfile] = STREAM

@@ -10,12 +10,14 @@ error ends the process with one line on stderr and exit code 2, never a tracebac
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
+import yaml
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -24,7 +26,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.utilities import try_shutdown
+from rclpy.utilities import ok, try_shutdown
 
 from hazard_core.errors import HazardCoreError
 from hazard_core.scenario import Scenario
@@ -88,8 +90,30 @@ def configure(node: Node, kind: str) -> tuple[Scenario, dict[str, Any]]:
     return scenario, settings
 
 
+def params_file_problem(path: str) -> str | None:
+    """Why a --params-file cannot be used (one line), or None if it reads as a YAML mapping."""
+    try:
+        with open(path) as fh:
+            data = yaml.safe_load(fh)
+    except OSError as exc:
+        return exc.strerror or str(exc)
+    except yaml.YAMLError as exc:
+        return "invalid YAML: " + " ".join(str(exc).split())
+    if not isinstance(data, dict):
+        return "not a mapping of node name -> ros__parameters"
+    return None
+
+
 def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
     """Jazzy main(): returns the process exit code (0, or 2 on a configuration error)."""
+    argv = list(args) if args is not None else sys.argv
+    for flag, path in itertools.pairwise(argv):
+        if flag == "--params-file":  # rcl would print its own multi-line error first
+            problem = params_file_problem(path)
+            if problem:
+                print(f"{name}: error: cannot read params file '{path}': {problem}",
+                      file=sys.stderr)
+                return EXIT_CONFIG
     try:
         rclpy.init(args=list(args) if args is not None else None)
     except Exception as exc:  # a missing or malformed --params-file fails here
@@ -107,6 +131,11 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
         code = EXIT_CONFIG
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if ok():
+            raise
+        # SIGINT shut the context down while the executor was between its checks (an rclpy
+        # race that raises from the wait): that is a clean stop, not a failure.
     finally:
         if node is not None:
             node.destroy_node()  # type: ignore[no-untyped-call]

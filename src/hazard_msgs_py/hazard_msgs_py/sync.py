@@ -29,8 +29,10 @@ class StampSync(Generic[T]):
     def add(self, key: str, stamp_ns: int, item: T) -> list[tuple[int, dict[str, T]]]:
         """File ``item``; return the complete stamps (ascending) now ready, removing them.
 
-        A complete stamp releases only once every earlier pending stamp is complete or gone:
-        results come strictly in stamp order.
+        Results come strictly in stamp order. When a stamp completes, older stamps still
+        incomplete are dropped: one lost message (realtime under load) must not stall the node
+        for good. In lockstep a later stamp cannot complete before an earlier one (the plant
+        publishes t_k+1 only after every node has finished t_k), so nothing is dropped there.
         """
         if key not in self.keys:
             raise KeyError(f"unknown key {key!r}; expected one of {sorted(self.keys)}")
@@ -43,19 +45,20 @@ class StampSync(Generic[T]):
             del self._pending[oldest]
             self.dropped += 1
         ready: list[tuple[int, dict[str, T]]] = []
+        complete = [st for st in sorted(self._pending) if self._pending[st].keys() >= self.keys]
+        if not complete:
+            return ready
+        newest = complete[-1]
         for stamp in sorted(self._pending):
-            got = self._pending[stamp]
-            if got.keys() < self.keys:
+            if stamp > newest:
                 break
-            ready.append((stamp, self._pending.pop(stamp)))
-            self.last_done = stamp
+            got = self._pending.pop(stamp)
+            if got.keys() >= self.keys:
+                ready.append((stamp, got))
+            else:
+                self.dropped += 1  # lost for good: a later stamp is already complete
+        self.last_done = newest
         return ready
-
-    def skip_incomplete_before(self, stamp_ns: int) -> None:
-        """Forget pending stamps older than ``stamp_ns`` (realtime: the world moved on)."""
-        for s in [s for s in self._pending if s < stamp_ns]:
-            del self._pending[s]
-            self.dropped += 1
 
     @property
     def pending(self) -> int:

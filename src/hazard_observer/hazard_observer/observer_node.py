@@ -36,14 +36,14 @@ class ObserverNode(Node):
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
         self.sync: StampSync[Measurement | FieldData] = StampSync([*self.names, FIELD])
-        self.pub_est = self.create_publisher(PointCloud2, Topics.OBSERVER_ESTIMATE, qos.LOCKSTEP)
-        self.pub_err = self.create_publisher(PointCloud2, Topics.OBSERVER_ERROR, qos.LOCKSTEP)
+        self.pub_est = self.create_publisher(PointCloud2, Topics.OBSERVER_ESTIMATE, qos.FIELDS)
+        self.pub_err = self.create_publisher(PointCloud2, Topics.OBSERVER_ERROR, qos.FIELDS)
         self.pub_l2 = self.create_publisher(Vector3Stamped, Topics.OBSERVER_L2_ERROR,
                                             qos.STREAM)
         for n in self.names:
             self.create_subscription(PointCloud2, Topics.measurement(n),
                                      lambda msg, n=n: self._on_measurement(n, msg), qos.LOCKSTEP)
-        self.create_subscription(PointCloud2, Topics.PLANT_FIELD, self._on_field, qos.LOCKSTEP)
+        self.create_subscription(PointCloud2, Topics.PLANT_FIELD, self._on_field, qos.FIELDS)
         self.bad_messages = 0
         self.get_logger().info(f"observer: {self.core.disc.n} states, {len(self.names)} sensor(s)")
 
@@ -84,9 +84,8 @@ class ObserverNode(Node):
             except ValueError as exc:
                 self._bad("measurements", exc)
                 continue
-            if self.pub_est.get_subscription_count() > 0:  # encode only for a listener
-                self.pub_est.publish(codecs.encode_field(self.mesh.x_nodes, self.mesh.y_nodes,
-                                                         out.estimate, stamp))
+            self.pub_est.publish(codecs.encode_field(self.mesh.x_nodes, self.mesh.y_nodes,
+                                                     out.estimate, stamp))
             assert out.error is not None
             self.pub_err.publish(codecs.encode_field(self.mesh.x_nodes, self.mesh.y_nodes,
                                                      out.error, stamp))

@@ -6,11 +6,11 @@
       all round, one interior mobile Dirac sensor, observer gain 63, m_max = 5, m_thresh = 0.5 m_max,
       eps = 0.2 m_max, over [0, 10] s.'
     parameters:
-      source_amplitude: 20.0
-      source_x: 0.75
-      source_y: 0.3
-      source_width: 0.08
-      source_decay: 0.0
+      source_amplitude: 37.75
+      source_x: 0.78
+      source_y: 0.2371
+      source_width: 0.2177
+      source_decay: 0.3895
     domain:
       lx: 1.0
       ly: 1.0
@@ -60,11 +60,11 @@
       sensor_0:
         edge: interior
         position:
-        - 0.5
-        - 0.5
+        - 0.3913
+        - 0.7908
         vehicle:
           model: kinematic
-          v_max: 0.3
+          v_max: 0.3736
           time_constant: 0.2
           max_accel: 2.0
         model: dirac

@@ -4,8 +4,10 @@ Publishes, at every step k (stamp t_k = k dt, sim time): ``/clock``, each sensor
 ``/<sensor>/measurement`` (one-point PointCloud2 at its pose, NaN when inoperative) and
 ``/<sensor>/odom``, and the true field ``/plant/field``. Subscribes ``/<sensor>/cmd_vel``.
 
-* ``lockstep``: steps from t_k only once a command stamped t_k has come from every live
-  sensor, so a run is deterministic and equals the in-process hazard_core run.
+* ``lockstep``: steps from t_k only once a command stamped t_k has come for every sensor (the
+  guidance sends zero for an inoperative one, whose vehicle is stopped whatever it is sent), so
+  the cycle closes through the guidance even when no sensor is live, and a run is deterministic
+  and equals the in-process hazard_core run.
 * ``realtime``: steps on a wall timer at ``rate`` sim seconds per wall second with the latest
   command of each vehicle; a command older than ``command_timeout`` (sim s) stops it.
 """
@@ -51,7 +53,7 @@ class PlantNode(Node):
         mesh = self.core.disc.mesh
         self._x_nodes, self._y_nodes = mesh.x_nodes, mesh.y_nodes
         self.pub_clock = self.create_publisher(Clock, Topics.CLOCK, qos.CLOCK)
-        self.pub_field = self.create_publisher(PointCloud2, Topics.PLANT_FIELD, qos.LOCKSTEP)
+        self.pub_field = self.create_publisher(PointCloud2, Topics.PLANT_FIELD, qos.FIELDS)
         self.pub_meas = [self.create_publisher(PointCloud2, Topics.measurement(n),
                                                qos.LOCKSTEP) for n in self.names]
         self.pub_odom = [self.create_publisher(Odometry, Topics.odom(n), qos.LOCKSTEP)
@@ -120,6 +122,8 @@ class PlantNode(Node):
                                                    self.core.field(), stamp))
         if k >= self.steps and not self.done:
             self.done = True
+            if self.mode == "realtime":
+                self._timer.cancel()
             self.get_logger().info(f"plant: reached t_end = {k * self.dt_ns / 1e9:g} s")
 
     # ---------------------------------------------------------------- commands
@@ -145,8 +149,7 @@ class PlantNode(Node):
     def _try_lockstep_step(self) -> None:
         while not self.done:
             now = self.core.k * self.dt_ns
-            alive = self.core.alive()
-            if not all(now in self._by_stamp[i] for i in range(len(self.names)) if alive[i]):
+            if not all(now in cmds for cmds in self._by_stamp):
                 return
             cmds = np.zeros((len(self.names), 2))
             for i in range(len(self.names)):
