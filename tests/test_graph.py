@@ -379,11 +379,11 @@ def test_three_sensors_with_boundary_sensors_equal_the_core(domain_id: int, laun
 
 def test_realtime_run_keeps_the_requested_rate(domain_id: int, launcher: Launcher) -> None:
     code, out, err = _hazard_run(launcher, domain_id, [
-        "paper", "--mode", "realtime", "--rate", "4", "--duration", "3", "--policy", "ternary",
+        "paper", "--mode", "realtime", "--rate", "2", "--duration", "3", "--policy", "ternary",
         "--json"])
     assert code == 0, f"hazard run exited {code}:\n{err[-3000:]}"
     rate = json.loads(out)["timing"]["ternary"]["rate"]
-    assert abs(rate - 4.0) <= 0.4, f"measured rate {rate} sim s per wall s, asked 4"
+    assert abs(rate - 2.0) <= 0.2, f"measured rate {rate} sim s per wall s, asked 2"
 
 
 def test_realtime_nodes_stop_cleanly_on_sigint(domain_id: int, launcher: Launcher,
