@@ -428,3 +428,34 @@ def test_operator_is_sparse_with_nine_point_stencil(make_scenario: Callable[...,
     assert sp.issparse(disc.A)
     # bilinear elements couple a node with its 8 neighbours: at most 9 nonzeros per row
     assert np.count_nonzero(disc.A.toarray(), axis=1).max() == 9
+
+
+def test_batched_l2_norms_equal_the_mass_matrix_norms(rng: np.random.Generator) -> None:
+    from hazard_core.galerkin import Discretization
+    from hazard_core.scenario import load_scenario
+
+    disc = Discretization(load_scenario("paper"))
+    vs = [rng.standard_normal(disc.n) for _ in range(3)]
+    np.testing.assert_allclose(disc.l2_norms(*vs), [disc.l2_norm(v) for v in vs], rtol=1e-12)
+
+
+def test_kronecker_mass_product_equals_the_sparse_one(rng: np.random.Generator) -> None:
+    from hazard_core.galerkin import Discretization
+    from hazard_core.scenario import load_scenario
+
+    disc = Discretization(load_scenario("paper"))
+    v = rng.standard_normal(disc.n)
+    np.testing.assert_allclose(disc.mass_matvec(v), disc.M @ v, rtol=1e-12, atol=1e-15)
+
+
+def test_mass_products_agree_on_a_large_mesh(rng: np.random.Generator) -> None:
+    # above DENSE_MASS_MAX the sparse path is taken; both paths must give the same numbers
+    from hazard_core.galerkin import DENSE_MASS_MAX, Discretization
+    from hazard_core.scenario import load_scenario
+
+    n = DENSE_MASS_MAX + 10
+    disc = Discretization(load_scenario("paper").with_overrides({"mesh.nx": n, "mesh.ny": n}))
+    v = rng.standard_normal(disc.n)
+    np.testing.assert_allclose(disc.mass_matvec(v), disc.M @ v, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(disc.l2_norms(v, 2 * v), [disc.l2_norm(v), 2 * disc.l2_norm(v)],
+                               rtol=1e-12)

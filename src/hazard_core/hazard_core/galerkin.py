@@ -31,6 +31,7 @@ from hazard_core.expr import Expr
 from hazard_core.scenario import Scenario
 
 Coefficient = Callable[[FloatArray, FloatArray], FloatArray]
+DENSE_MASS_MAX = 48  # M @ v by dense Kronecker factors up to this many free nodes per axis
 
 
 def gauss_legendre(n: int) -> tuple[FloatArray, FloatArray]:
@@ -423,6 +424,10 @@ class Discretization:
                 loads.append(BoundaryLoad(np.kron(e, _load_1d(mesh.y_nodes, wb2, nq)[fy]),
                                           spec.f))
         self.M: sp.csr_matrix = sp.csr_matrix(M)
+        # M = Mx (x) My always (the mass has no coefficient): norms use the small dense factors
+        self._Mx, self._My = Mx.toarray(), My.toarray()
+        self._shape = (len(fx), len(fy))
+        self._dense_mass = max(self._shape) <= DENSE_MASS_MAX
         self.A: sp.csr_matrix = sp.csr_matrix(A)
         self.M.sum_duplicates()
         self.A.sum_duplicates()
@@ -446,3 +451,22 @@ class Discretization:
     def l2_norm(self, u: FloatArray) -> float:
         """||u||_L2(Omega) of a dof vector, with the FE mass matrix."""
         return self.mesh.l2_norm(u, self.M)
+
+    def mass_matvec(self, v: FloatArray) -> FloatArray:
+        """M @ v. On small meshes by M's Kronecker factors, vec(Mx V My): two small dense
+        products cost less than scipy's sparse dispatch; on large ones the sparse product."""
+        if not self._dense_mass:
+            out: FloatArray = self.M @ v
+            return out
+        out = (self._Mx @ v.reshape(self._shape) @ self._My).reshape(-1)
+        return out
+
+    def l2_norms(self, *vectors: FloatArray) -> list[float]:
+        """L2(Omega) norms of several dof vectors at once (u^T M u each)."""
+        V = np.stack(vectors)
+        if self._dense_mass:
+            U = V.reshape(len(vectors), *self._shape)
+            sq = np.einsum("kab,kab->k", U, self._Mx @ U @ self._My)
+        else:
+            sq = np.einsum("kj,jk->k", V, self.M @ V.T)
+        return [math.sqrt(max(float(v), 0.0)) for v in sq]

@@ -42,7 +42,8 @@ class Observer:
         self.scenario = scenario
         self.disc = disc or Discretization(scenario)
         self.dt = scenario.time.dt
-        self.integrator = Integrator(self.disc.M, self.disc.A, self.dt, scenario.time.scheme)
+        self.integrator = Integrator(self.disc.M, self.disc.A, self.dt, scenario.time.scheme,
+                                     self.disc.mass_matvec)
         self.k = -1
         self._source = scenario.observer.model_source
 
@@ -98,7 +99,5 @@ class Observer:
                                   self.disc.l2_norm(u_hat), math.nan)
         u = mesh.from_full(truth)
         e = u - u_hat
-        V = np.column_stack((e, u_hat, u))  # the three L2 norms in one sparse product
-        sq = np.einsum("ij,ij->j", V, self.disc.M @ V)
-        n_e, n_hat, n_u = (math.sqrt(max(float(v), 0.0)) for v in sq)
+        n_e, n_hat, n_u = self.disc.l2_norms(e, u_hat, u)
         return ObserverOutput(k, k * self.dt, est, mesh.to_full(e), n_e, n_hat, n_u)

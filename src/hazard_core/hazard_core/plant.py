@@ -47,7 +47,8 @@ class Plant:
         self.scenario = scenario
         self.disc = disc or Discretization(scenario)
         self.dt = scenario.time.dt
-        self.integrator = Integrator(self.disc.M, self.disc.A, self.dt, scenario.time.scheme)
+        self.integrator = Integrator(self.disc.M, self.disc.A, self.dt, scenario.time.scheme,
+                                     self.disc.mass_matvec)
         self.integrator.reset(self.disc.u0, self.disc.load(0.0))
         self.vehicles = [Vehicle(s, scenario.domain) for s in scenario.sensors]
         self.meters = [ExposureMeter(s.guidance.m_max) for s in scenario.sensors]

@@ -19,7 +19,7 @@ Schemes (``TimeSpec.scheme``):
 from __future__ import annotations
 
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,10 +121,14 @@ class Integrator:
     implicit (evaluated at the new time), as the stiffness of the 63-delta kernel requires.
     """
 
-    def __init__(self, M: sp.csr_matrix, A: sp.csr_matrix, dt: float, scheme: str) -> None:
+    def __init__(self, M: sp.csr_matrix, A: sp.csr_matrix, dt: float, scheme: str,
+                 mass_matvec: Callable[[FloatArray], FloatArray] | None = None) -> None:
+        """``mass_matvec`` (optional) computes M @ v faster than the sparse product, e.g. by
+        M's Kronecker factors (:meth:`Discretization.mass_matvec`)."""
         if scheme not in ("bdf2", "backward_euler", "crank_nicolson"):
             raise ValueError(f"scheme {scheme!r}: allowed bdf2, backward_euler, crank_nicolson")
         self.M, self.A, self.dt, self.scheme = M, A, float(dt), scheme
+        self._Mv: Callable[[FloatArray], FloatArray] = mass_matvec or M.dot
         self.n = M.shape[0]
         if scheme == "crank_nicolson":
             self._main = Factorization(M + 0.5 * dt * A)
@@ -157,7 +161,7 @@ class Integrator:
     def advance(self, g_next: FloatArray, injection: Injection | None = None) -> FloatArray:
         """One step to t + dt with load ``g_next`` = g(t + dt) and the new-time injection."""
         inj = injection or Injection.empty()
-        dt, M = self.dt, self.M
+        dt, Mv = self.dt, self._Mv
         if self.scheme == "crank_nicolson":
             fac = self._main
             r = self._explicit @ self.u + 0.5 * dt * (self._g + g_next)
@@ -166,17 +170,17 @@ class Integrator:
             beta = self._beta
         elif self.scheme == "bdf2" and self._u_prev is not None:
             fac = self._main
-            r = M @ (2.0 * self.u - 0.5 * self._u_prev) + dt * g_next
+            r = Mv(2.0 * self.u - 0.5 * self._u_prev) + dt * g_next
             beta = dt
         elif self.scheme == "bdf2":
             if self._start is None:
-                self._start = Factorization(M + dt * self.A, cache_bytes=2**20)
+                self._start = Factorization(self.M + dt * self.A, cache_bytes=2**20)
             fac = self._start
-            r = M @ self.u + dt * g_next
+            r = Mv(self.u) + dt * g_next
             beta = dt
         else:
             fac = self._main
-            r = M @ self.u + dt * g_next
+            r = Mv(self.u) + dt * g_next
             beta = dt
         u_new = self._solve(fac, r, beta, inj)
         self._u_prev, self.u = self.u, u_new
