@@ -55,6 +55,7 @@ from hazard_core.observer import Observer
 from hazard_core.plant import Plant, sensor_stencil
 from hazard_core.scenario import Scenario, load_scenario
 from hazard_core.stepper import Injection
+from report import rounded, table  # bench/report.py (the script's folder is on sys.path)
 
 GOALS = {  # figure -> (goal, unit); every goal is an upper bound
     "paper_step_us": (100.0, "us"),
@@ -330,29 +331,6 @@ def components_paper(warmup: int) -> dict[str, float | None]:
 
 
 # --------------------------------------------------------------------------- report
-
-
-def rounded(obj: Any, digits: int = 4) -> Any:
-    """Floats rounded to ``digits`` decimals, recursively (for the JSON line)."""
-    if isinstance(obj, float):
-        return round(obj, digits)
-    if isinstance(obj, dict):
-        return {k: rounded(v, digits) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [rounded(v, digits) for v in obj]
-    return obj
-
-
-def table(rows: list[tuple[str, str, str, str]]) -> str:
-    head = ("figure", "measured", "goal", "ok")
-    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(4)]
-    line = "  ".join("-" * w for w in widths)
-
-    def fmt(r: tuple[str, ...]) -> str:
-        return "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
-                         for i, (c, w) in enumerate(zip(r, widths, strict=True)))
-
-    return "\n".join([fmt(head), line, *(fmt(r) for r in rows)])
 
 
 def main(argv: list[str] | None = None) -> int:

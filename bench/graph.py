@@ -51,6 +51,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from report import rounded, table  # bench/report.py (the script's folder is on sys.path)
+
 HERE = Path(__file__).resolve().parent
 PINGPONG = HERE / "pingpong.py"
 NODE_RE = re.compile(r"hazard_(plant|observer|guidance)")
@@ -259,29 +261,6 @@ def pingpong_round(domain: int, count: int, warmup: int,
 
 
 # --------------------------------------------------------------------------- report
-
-
-def rounded(obj: Any, digits: int = 4) -> Any:
-    """Floats rounded to ``digits`` decimals, recursively (for the JSON line)."""
-    if isinstance(obj, float):
-        return round(obj, digits)
-    if isinstance(obj, dict):
-        return {k: rounded(v, digits) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [rounded(v, digits) for v in obj]
-    return obj
-
-
-def table(rows: Sequence[tuple[str, str, str, str]]) -> str:
-    head = ("figure", "measured", "goal", "ok")
-    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(4)]
-    line = "  ".join("-" * w for w in widths)
-
-    def fmt(r: tuple[str, ...]) -> str:
-        return "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
-                         for i, (c, w) in enumerate(zip(r, widths, strict=True)))
-
-    return "\n".join([fmt(head), line, *(fmt(r) for r in rows)])
 
 
 def progress(text: str) -> None:

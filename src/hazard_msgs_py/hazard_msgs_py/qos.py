@@ -20,13 +20,20 @@ from rclpy.qos import (
 
 __all__ = ["CLOCK", "DIAGNOSTICS", "FIELDS", "LOCKSTEP", "STREAM"]
 
-LOCKSTEP: Final[QoSProfile] = QoSProfile(  # type: ignore[no-untyped-call]
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    liveliness=LivelinessPolicy.AUTOMATIC,
-)
+
+def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:
+    """RELIABLE, KEEP_LAST ``depth``, automatic liveliness, every policy explicit."""
+    profile: QoSProfile = QoSProfile(  # type: ignore[no-untyped-call]
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=durability,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+    )
+    return profile
+
+
+LOCKSTEP: Final[QoSProfile] = _reliable(1000, DurabilityPolicy.TRANSIENT_LOCAL)
 """Measurements, commands and odometry (small messages, every step).
 
 RELIABLE because a lost message stalls the lockstep cycle (each node waits for all inputs of
@@ -38,24 +45,12 @@ race between three processes); the nodes key everything by stamp and drop stamps
 already passed, so replayed history is harmless.
 """
 
-FIELDS: Final[QoSProfile] = QoSProfile(  # type: ignore[no-untyped-call]
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    liveliness=LivelinessPolicy.AUTOMATIC,
-)
+FIELDS: Final[QoSProfile] = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
 """Fields (``/plant/field``, ``/observer/estimate``, ``/observer/error``): as
 :data:`LOCKSTEP` but KEEP_LAST 100, because a grid is large (22 x 22 nodes: 15 kB; 101 x 101:
 326 kB, so 100 of them are 33 MB of writer history)."""
 
-CLOCK: Final[QoSProfile] = QoSProfile(  # type: ignore[no-untyped-call]
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-    liveliness=LivelinessPolicy.AUTOMATIC,
-)
+CLOCK: Final[QoSProfile] = _reliable(10, DurabilityPolicy.VOLATILE)
 """``/clock`` publisher (and recorders that want every tick).
 
 rclpy's ``TimeSource`` (rclpy 7.1.6, ``time_source.py``) subscribes to ``/clock`` with
@@ -64,13 +59,7 @@ RELIABLE, VOLATILE publisher matches that BEST_EFFORT, VOLATILE subscriber, and 
 RELIABLE subscribers, so ``use_sim_time`` nodes and bag recorders both receive the clock.
 """
 
-STREAM: Final[QoSProfile] = QoSProfile(  # type: ignore[no-untyped-call]
-    history=HistoryPolicy.KEEP_LAST,
-    depth=5000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    liveliness=LivelinessPolicy.AUTOMATIC,
-)
+STREAM: Final[QoSProfile] = _reliable(5000, DurabilityPolicy.TRANSIENT_LOCAL)
 """Small per-step records (``/observer/l2_error``, ``/diagnostics``): RELIABLE, KEEP_LAST
 5000, TRANSIENT_LOCAL. The writer keeps the last 5000 (a few MB at most) so a recorder that is
 discovered late or falls behind still gets every cycle of a run; a TRANSIENT_LOCAL writer also
