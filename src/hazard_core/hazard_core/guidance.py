@@ -62,14 +62,6 @@ class Guidance:
         self.collective = scenario.guidance.mass_coupling == "collective"
         self.k = -1
 
-    @property
-    def masses(self) -> list[float]:
-        return [m.m for m in self.meters]
-
-    @property
-    def modes(self) -> list[Mode]:
-        return [m.mode for m in self.machines]
-
     def operative(self) -> list[bool]:
         return [m.alive for m in self.meters]
 

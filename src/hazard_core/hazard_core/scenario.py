@@ -205,12 +205,6 @@ class Scenario:
                 overrides[f"sensors.{s.name}.guidance.policy"] = policy
         return self.with_overrides(overrides)
 
-    def sensor(self, name: str) -> SensorSpec:
-        for s in self.sensors:
-            if s.name == name:
-                return s
-        raise KeyError(name)
-
 
 # --------------------------------------------------------------------------- reading helpers
 

@@ -14,8 +14,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
-import numpy as np
-
 from hazard_core.arraytypes import FloatArray
 from hazard_core.galerkin import Discretization
 from hazard_core.guidance import Guidance, GuidanceOutput
@@ -94,6 +92,3 @@ def sample_every(dt: float, period: float) -> int:
         raise ValueError(f"sampling period {period} s is not a multiple of dt = {dt} s")
     return n
 
-
-def to_array(values: Sequence[Sequence[float]]) -> FloatArray:
-    return np.asarray(values, dtype=np.float64)
