@@ -22,11 +22,14 @@ from hazard_core.simulation import sample_every
 from hazard_msgs_py import codecs, qos
 from hazard_msgs_py.codecs import CodecError
 from hazard_msgs_py.names import Topics
+from hazard_msgs_py.runtime import quiet_sub
 
 
 class RunMonitor(Node):
     def __init__(self, scenario: Scenario, sample_period: float = 0.1) -> None:
-        super().__init__("hazard_run_monitor")
+        # An internal listener: no parameter services, no QoS-event handlers (less work per
+        # executor wake, which competes with the three nodes for the cores).
+        super().__init__("hazard_run_monitor", start_parameter_services=False)
         self.scenario = scenario
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
@@ -41,11 +44,12 @@ class RunMonitor(Node):
         self.clock_wall: list[float] = []  # wall time of each new /clock tick (one per step)
         self.done_wall: float | None = None
         self.bad = 0
+        ev = {"event_callbacks": quiet_sub()}
         self.create_subscription(DiagnosticArray, Topics.DIAGNOSTICS, self._on_diag,
-                                 qos.DIAGNOSTICS)
+                                 qos.DIAGNOSTICS, **ev)
         self.create_subscription(Vector3Stamped, Topics.OBSERVER_L2_ERROR, self._on_l2,
-                                 qos.STREAM)
-        self.create_subscription(Clock, Topics.CLOCK, self._on_clock, qos.CLOCK)
+                                 qos.STREAM, **ev)
+        self.create_subscription(Clock, Topics.CLOCK, self._on_clock, qos.CLOCK, **ev)
 
     @property
     def done(self) -> bool:

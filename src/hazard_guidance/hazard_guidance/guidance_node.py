@@ -25,7 +25,7 @@ from hazard_core.policy import Mode
 from hazard_msgs_py import codecs, qos
 from hazard_msgs_py.codecs import CodecError, FieldData, Measurement, SensorHealth
 from hazard_msgs_py.names import Topics
-from hazard_msgs_py.runtime import configure, run
+from hazard_msgs_py.runtime import configure, quiet_pub, quiet_sub, run
 from hazard_msgs_py.sync import StampSync
 
 ERROR = "/error"
@@ -41,14 +41,16 @@ class GuidanceNode(Node):
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
         self.sync: StampSync[Measurement | FieldData] = StampSync([*self.names, ERROR])
-        self.pub_cmd = [self.create_publisher(TwistStamped, Topics.cmd_vel(n), qos.LOCKSTEP)
-                        for n in self.names]
+        self.pub_cmd = [self.create_publisher(TwistStamped, Topics.cmd_vel(n), qos.LOCKSTEP,
+                                              event_callbacks=quiet_pub()) for n in self.names]
         self.pub_diag = self.create_publisher(DiagnosticArray, Topics.DIAGNOSTICS,
-                                              qos.DIAGNOSTICS)
+                                              qos.DIAGNOSTICS, event_callbacks=quiet_pub())
         for n in self.names:
             self.create_subscription(PointCloud2, Topics.measurement(n),
-                                     lambda msg, n=n: self._on_measurement(n, msg), qos.LOCKSTEP)
-        self.create_subscription(PointCloud2, Topics.OBSERVER_ERROR, self._on_error, qos.FIELDS)
+                                     lambda msg, n=n: self._on_measurement(n, msg), qos.LOCKSTEP,
+                                     event_callbacks=quiet_sub())
+        self.create_subscription(PointCloud2, Topics.OBSERVER_ERROR, self._on_error, qos.FIELDS,
+                                 event_callbacks=quiet_sub())
         self.bad_messages = 0
         self.get_logger().info(
             f"guidance: {len(self.names)} sensor(s), policy {scenario.guidance.policy}")

@@ -24,6 +24,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     ParameterType,
 )
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.utilities import ok, try_shutdown
@@ -88,6 +89,18 @@ def configure(node: Node, kind: str) -> tuple[Scenario, dict[str, Any]]:
         except Exception as exc:  # rclpy raises several types for type/range problems
             raise ConfigError(f"parameter '{name}' = {value!r}: {exc}") from None
     return scenario, settings
+
+
+def quiet_pub() -> PublisherEventCallbacks:
+    """Event callbacks for a hot-path publisher: none. rclpy's default QoS-event handlers (two
+    per entity) are re-added to the wait set on every executor wake; on the lockstep topics,
+    whose QoS all come from :mod:`hazard_msgs_py.qos`, they cost more than they tell."""
+    return PublisherEventCallbacks(use_default_callbacks=False)
+
+
+def quiet_sub() -> SubscriptionEventCallbacks:
+    """Event callbacks for a hot-path subscription: none (see :func:`quiet_pub`)."""
+    return SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
 def params_file_problem(path: str) -> str | None:

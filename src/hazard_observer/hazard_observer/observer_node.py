@@ -20,7 +20,7 @@ from hazard_core.observer import Observer
 from hazard_msgs_py import codecs, qos
 from hazard_msgs_py.codecs import CodecError, FieldData, Measurement
 from hazard_msgs_py.names import Topics
-from hazard_msgs_py.runtime import configure, run
+from hazard_msgs_py.runtime import configure, quiet_pub, quiet_sub, run
 from hazard_msgs_py.sync import StampSync
 
 FIELD = "/field"
@@ -36,14 +36,18 @@ class ObserverNode(Node):
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
         self.sync: StampSync[Measurement | FieldData] = StampSync([*self.names, FIELD])
-        self.pub_est = self.create_publisher(PointCloud2, Topics.OBSERVER_ESTIMATE, qos.FIELDS)
-        self.pub_err = self.create_publisher(PointCloud2, Topics.OBSERVER_ERROR, qos.FIELDS)
-        self.pub_l2 = self.create_publisher(Vector3Stamped, Topics.OBSERVER_L2_ERROR,
-                                            qos.STREAM)
+        ev = {"event_callbacks": quiet_pub()}
+        self.pub_est = self.create_publisher(PointCloud2, Topics.OBSERVER_ESTIMATE, qos.FIELDS,
+                                             **ev)
+        self.pub_err = self.create_publisher(PointCloud2, Topics.OBSERVER_ERROR, qos.FIELDS, **ev)
+        self.pub_l2 = self.create_publisher(Vector3Stamped, Topics.OBSERVER_L2_ERROR, qos.STREAM,
+                                            **ev)
         for n in self.names:
             self.create_subscription(PointCloud2, Topics.measurement(n),
-                                     lambda msg, n=n: self._on_measurement(n, msg), qos.LOCKSTEP)
-        self.create_subscription(PointCloud2, Topics.PLANT_FIELD, self._on_field, qos.FIELDS)
+                                     lambda msg, n=n: self._on_measurement(n, msg), qos.LOCKSTEP,
+                                     event_callbacks=quiet_sub())
+        self.create_subscription(PointCloud2, Topics.PLANT_FIELD, self._on_field, qos.FIELDS,
+                                 event_callbacks=quiet_sub())
         self.bad_messages = 0
         self.get_logger().info(f"observer: {self.core.disc.n} states, {len(self.names)} sensor(s)")
 

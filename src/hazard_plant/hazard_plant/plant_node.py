@@ -31,7 +31,7 @@ from hazard_core.plant import Plant
 from hazard_msgs_py import codecs, qos
 from hazard_msgs_py.codecs import CodecError
 from hazard_msgs_py.names import Topics
-from hazard_msgs_py.runtime import configure, run
+from hazard_msgs_py.runtime import configure, quiet_pub, quiet_sub, run
 
 MAX_CATCH_UP = 10  # realtime: at most this many steps per timer tick
 
@@ -52,18 +52,20 @@ class PlantNode(Node):
         self.steps = scenario.time.steps
         mesh = self.core.disc.mesh
         self._x_nodes, self._y_nodes = mesh.x_nodes, mesh.y_nodes
-        self.pub_clock = self.create_publisher(Clock, Topics.CLOCK, qos.CLOCK)
-        self.pub_field = self.create_publisher(PointCloud2, Topics.PLANT_FIELD, qos.FIELDS)
-        self.pub_meas = [self.create_publisher(PointCloud2, Topics.measurement(n),
-                                               qos.LOCKSTEP) for n in self.names]
-        self.pub_odom = [self.create_publisher(Odometry, Topics.odom(n), qos.LOCKSTEP)
+        ev = {"event_callbacks": quiet_pub()}
+        self.pub_clock = self.create_publisher(Clock, Topics.CLOCK, qos.CLOCK, **ev)
+        self.pub_field = self.create_publisher(PointCloud2, Topics.PLANT_FIELD, qos.FIELDS, **ev)
+        self.pub_meas = [self.create_publisher(PointCloud2, Topics.measurement(n), qos.LOCKSTEP,
+                                               **ev) for n in self.names]
+        self.pub_odom = [self.create_publisher(Odometry, Topics.odom(n), qos.LOCKSTEP, **ev)
                          for n in self.names]
         # Latest command per sensor: (stamp ns, vx, vy); lockstep keeps them by stamp.
         self._latest: list[tuple[int, float, float] | None] = [None] * len(self.names)
         self._by_stamp: list[dict[int, tuple[float, float]]] = [{} for _ in self.names]
         self._cmd_subs = [
             self.create_subscription(TwistStamped, Topics.cmd_vel(n),
-                                     lambda msg, i=i: self._on_cmd(i, msg), qos.LOCKSTEP)
+                                     lambda msg, i=i: self._on_cmd(i, msg), qos.LOCKSTEP,
+                                     event_callbacks=quiet_sub())
             for i, n in enumerate(self.names)]
         self.bad_messages = 0
         self.done = False
