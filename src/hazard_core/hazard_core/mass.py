@@ -32,6 +32,10 @@ class MassSegment:
 
     def crossings(self, level: float) -> list[float]:
         """Offsets tau in (0, dt] where m(t0 + tau) = level, ascending."""
+        if self.z0 * self.z1 >= 0.0:  # readings of one sign: m is monotone on the step
+            lo, hi = sorted((self.m0, self.m1))
+            if not lo <= level <= hi:
+                return []
         a = (self.z1 - self.z0) / (2.0 * self.dt)
         b = self.z0
         c = self.m0 - level

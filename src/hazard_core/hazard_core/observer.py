@@ -11,7 +11,7 @@ new time, with the reading and pose of that time), as its stiffness requires.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -22,17 +22,44 @@ from hazard_core.scenario import Scenario
 from hazard_core.stepper import Injection, Integrator
 
 
-@dataclass(frozen=True)
 class ObserverOutput:
-    """Observer output at step k: full nodal arrays (nx+1, ny+1) and L2(Omega) norms."""
+    """Observer output at step k (t = k dt, s). Fields are full nodal arrays (nx+1, ny+1);
+    norms are L2(Omega). Each is computed on first access only: the in-process loop needs the
+    error field every step but the norms only when it records them, the node all of them."""
 
-    k: int
-    t: float
-    estimate: FloatArray
-    error: FloatArray | None
-    l2_error: float
-    estimate_norm: float
-    truth_norm: float
+    def __init__(self, k: int, t: float, disc: Discretization, u_hat: FloatArray,
+                 u: FloatArray | None) -> None:
+        self.k, self.t = k, t
+        self._disc, self._u_hat, self._u = disc, u_hat, u
+        self._e = None if u is None else u - u_hat
+
+    @cached_property
+    def estimate(self) -> FloatArray:
+        return self._disc.mesh.to_full(self._u_hat)
+
+    @cached_property
+    def error(self) -> FloatArray | None:
+        """e = u - u_hat, or None when no truth was given."""
+        return None if self._e is None else self._disc.mesh.to_full(self._e)
+
+    @cached_property
+    def _norms(self) -> tuple[float, float, float]:
+        if self._u is None or self._e is None:
+            return math.nan, self._disc.l2_norm(self._u_hat), math.nan
+        n_e, n_hat, n_u = self._disc.l2_norms(self._e, self._u_hat, self._u)
+        return n_e, n_hat, n_u
+
+    @property
+    def l2_error(self) -> float:
+        return self._norms[0]
+
+    @property
+    def estimate_norm(self) -> float:
+        return self._norms[1]
+
+    @property
+    def truth_norm(self) -> float:
+        return self._norms[2]
 
 
 class Observer:
@@ -91,13 +118,5 @@ class Observer:
         for j in range(self.k + 1, k + 1):
             self.integrator.advance(self.disc.load(j * self.dt, source=self._source), inj)
         self.k = k
-        mesh = self.disc.mesh
-        u_hat = self.integrator.u
-        est = mesh.to_full(u_hat)
-        if truth is None:
-            return ObserverOutput(k, k * self.dt, est, None, math.nan,
-                                  self.disc.l2_norm(u_hat), math.nan)
-        u = mesh.from_full(truth)
-        e = u - u_hat
-        n_e, n_hat, n_u = self.disc.l2_norms(e, u_hat, u)
-        return ObserverOutput(k, k * self.dt, est, mesh.to_full(e), n_e, n_hat, n_u)
+        u = None if truth is None else self.disc.mesh.from_full(truth)
+        return ObserverOutput(k, k * self.dt, self.disc, self.integrator.u, u)
