@@ -106,22 +106,24 @@ class PlantNode(Node):
 
     # ---------------------------------------------------------------- publishing
     def _publish(self) -> None:
+        """Step k's outputs. The lockstep inputs go first (measurements, then the field the
+        observer waits for), then /clock and odometry, which nobody in the cycle waits on."""
         k = self.core.k
         stamp = k * self.dt_ns
-        self.pub_clock.publish(codecs.encode_clock(stamp))
         meas = self.core.measurements()
         for i, pub in enumerate(self.pub_meas):
             x, y = meas.positions[i]
             pub.publish(codecs.encode_measurement(float(x), float(y), float(meas.values[i]),
                                                   stamp))
+        self.pub_field.publish(codecs.encode_field(self._x_nodes, self._y_nodes,
+                                                   self.core.field(), stamp))
+        self.pub_clock.publish(codecs.encode_clock(stamp))
         if k % self.odom_every == 0 or k == self.steps:
             for i, pub in enumerate(self.pub_odom):
                 x, y = meas.positions[i]
                 vx, vy = meas.velocities[i]
                 pub.publish(codecs.encode_odom(self.names[i], float(x), float(y), float(vx),
                                                float(vy), stamp))
-        self.pub_field.publish(codecs.encode_field(self._x_nodes, self._y_nodes,
-                                                   self.core.field(), stamp))
         if k >= self.steps and not self.done:
             self.done = True
             if self.mode == "realtime":
