@@ -75,6 +75,7 @@ class TensorMesh:
         self._fx0, self._fy0 = int(self.free_x[0]), int(self.free_y[0])
         self.full_shape = (nx + 1, ny + 1)
         self._stencils: dict[tuple[float, float], Stencil] = {}
+        self._dof_list: list[int] = node_to_dof.reshape(-1).tolist()
 
     # ----------------------------------------------------------------- full <-> dofs
     def to_full(self, u: FloatArray) -> FloatArray:
@@ -161,11 +162,12 @@ class TensorMesh:
 
     def _point_stencil(self, x: float, y: float) -> Stencil:
         ex, ey, s, r = self.locate(x, y)
-        nodes = np.array(self._corners(ex, ey))
-        w = np.array([(1 - s) * (1 - r), s * (1 - r), (1 - s) * r, s * r])
-        dofs = self.node_to_dof.reshape(-1)[nodes]
-        keep = (dofs >= 0) & (w != 0.0)
-        return Stencil(dofs[keep], w[keep])
+        weights = ((1 - s) * (1 - r), s * (1 - r), (1 - s) * r, s * r)
+        dof_of = self._dof_list
+        pairs = [(dof_of[n], w) for n, w in zip(self._corners(ex, ey), weights, strict=True)
+                 if dof_of[n] >= 0 and w != 0.0]  # 4 entries: plain Python is cheapest
+        return Stencil(np.array([d for d, _ in pairs], dtype=np.int64),
+                       np.array([w for _, w in pairs], dtype=np.float64))
 
     def gaussian_stencil(self, x: float, y: float, sigma: float, quadrature: int) -> Stencil:
         """Kernel functional u -> integral of G_sigma(. - (x, y)) u over the domain (eq. (3)).
