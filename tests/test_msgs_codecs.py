@@ -591,3 +591,10 @@ def test_decode_diagnostics_rejects_inconsistent_status() -> None:
 def test_encode_diagnostics_rejects_duplicate_sensors() -> None:
     with pytest.raises(codecs.CodecError, match="more than once"):
         codecs.encode_diagnostics([_HEALTHS[0], _HEALTHS[0]], 0)
+
+
+def test_decode_field_rejects_another_grid_size() -> None:
+    msg = codecs.encode_field(np.linspace(0, 1, 5), np.linspace(0, 1, 7), np.zeros((5, 7)), 0)
+    assert codecs.decode_field(msg, (5, 7)).values.shape == (5, 7)
+    with pytest.raises(exceptions.CodecError, match="5 x 7 nodes, expected 22 x 22"):
+        codecs.decode_field(msg, (22, 22))

@@ -71,10 +71,8 @@ class GuidanceNode(Node):
 
     def _on_error(self, msg: PointCloud2) -> None:
         try:
-            f = codecs.decode_field(msg)
-            if f.values.shape != self.mesh.full_shape:
-                raise ValueError(f"grid {f.values.shape}, expected {self.mesh.full_shape}")
-        except (CodecError, ValueError) as exc:
+            f = codecs.decode_field(msg, self.mesh.full_shape)
+        except CodecError as exc:
             self._bad(Topics.OBSERVER_ERROR, exc)
             return
         self._process(self.sync.add(ERROR, f.stamp_ns, f))

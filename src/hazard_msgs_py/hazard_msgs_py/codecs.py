@@ -346,8 +346,11 @@ def encode_field(
     return _cloud(points, stamp_ns, frame_id, is_dense=bool(np.isfinite(v).all()))
 
 
-def decode_field(msg: PointCloud2) -> FieldData:
+def decode_field(msg: PointCloud2, shape: tuple[int, int] | None = None) -> FieldData:
     """Decode an organized PointCloud2 written by :func:`encode_field` (any compatible layout).
+
+    ``shape``, when given, is the (nx, ny) grid the receiver's model needs; another grid size
+    raises CodecError.
 
     Values are decoded bit for bit. Extra fields, padding (point_step > 32, row_step larger
     than width * point_step) and big-endian data are accepted.
@@ -359,6 +362,9 @@ def decode_field(msg: PointCloud2) -> FieldData:
             on the row); or the node coordinates are not strictly increasing.
     """
     pts = _points(msg)
+    if shape is not None and (pts.shape[1], pts.shape[0]) != tuple(shape):
+        raise CodecError(f"PointCloud2 grid is {pts.shape[1]} x {pts.shape[0]} nodes, "
+                         f"expected {shape[0]} x {shape[1]}")
     xs, ys = pts["x"], pts["y"]
     if not (np.isfinite(xs).all() and np.isfinite(ys).all()):
         raise CodecError("PointCloud2 grid coordinates x, y are not all finite")

@@ -67,10 +67,8 @@ class ObserverNode(Node):
 
     def _on_field(self, msg: PointCloud2) -> None:
         try:
-            f = codecs.decode_field(msg)
-            if f.values.shape != self.mesh.full_shape:
-                raise ValueError(f"grid {f.values.shape}, expected {self.mesh.full_shape}")
-        except (CodecError, ValueError) as exc:
+            f = codecs.decode_field(msg, self.mesh.full_shape)
+        except CodecError as exc:
             self._bad(Topics.PLANT_FIELD, exc)
             return
         self._process(self.sync.add(FIELD, f.stamp_ns, f))
