@@ -11,6 +11,7 @@
   <exec_depend>hazard_plant</exec_depend>
   <exec_depend>hazard_observer</exec_depend>
   <exec_depend>hazard_guidance</exec_depend>
+  <exec_depend>hazard_bag</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>

@@ -2,6 +2,7 @@
 
     hazard run [SCENARIO] [--policy binary|ternary|both] [--mode lockstep|realtime] [--rate R]
                [--duration S] [--sensors N] [--domain-id N] [--json] [--log-dir DIR]
+               [--record PATH [--compression none|zstd|lz4]]
 
 Starts hazard_plant, hazard_observer and hazard_guidance as separate OS processes with the
 scenario's parameters, on an isolated ROS domain unless ``--domain-id`` is given, one run per
@@ -31,10 +32,11 @@ from typing import Any
 
 import yaml
 
-from hazard_bringup.graph import GraphError, NodeGraph, describe_exit
+from hazard_bringup.graph import NODES, RECORDER, GraphError, NodeGraph, describe_exit
 from hazard_core.errors import HazardCoreError
 from hazard_core.scenario import Scenario, load_scenario, scenario_from_dict
 from hazard_core.study import event_table, write_plot
+from hazard_msgs_py.names import Topics
 
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 
@@ -84,15 +86,23 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     path = workdir / f"{policy}.yaml"
     path.write_text(yaml.safe_dump(scn.to_dict(), sort_keys=False))
     common = ["-p", f"scenario:={path}"]
+    bag = record_path(args, policy)
+    clock_listeners = 3 + (bag is not None)  # observer, guidance, monitor (+ recorder)
     params = {
         "plant": [*common, "-p", f"mode:={args.mode}", "-p", f"rate:={float(args.rate)}",
-                  "-p", "min_clock_subscribers:=3"],
+                  "-p", f"min_clock_subscribers:={clock_listeners}"],
         "observer": [*common, "-p", "use_sim_time:=true"],
         "guidance": [*common, "-p", "use_sim_time:=true"],
     }
+    nodes = list(NODES)
+    if bag is not None:
+        topics = ", ".join(Topics.graph([s.name for s in scn.sensors]))
+        params["recorder"] = [*common, "-p", f"output:={bag.resolve()}", "-p", f"topics:=[{topics}]",
+                              "-p", f"compression:={args.compression}"]
+        nodes.insert(0, RECORDER)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     log_dir = Path(args.log_dir) / policy if args.log_dir else workdir / policy
-    graph = NodeGraph(params, env, log_dir)
+    graph = NodeGraph(params, env, log_dir, nodes)
     monitor = RunMonitor(scn)
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
@@ -125,6 +135,8 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
         if show:
             print(file=sys.stderr)
     finally:
+        if bag is not None:  # first, so it drains while the publishers are still up
+            graph.stop(timeout=35.0, only=["recorder"])
         codes = graph.stop()
         executor.remove_node(monitor)
         executor.shutdown()
@@ -152,11 +164,27 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     return monitor.record(), timing
 
 
+def record_path(args: argparse.Namespace, policy: str) -> Path | None:
+    """The bag directory of one run: ``--record`` itself for one policy, ``<PATH>_<policy>``
+    for each of ``--policy both``."""
+    if not args.record:
+        return None
+    base = Path(args.record)
+    return base if args.policy != "both" else base.with_name(f"{base.name}_{policy}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in ("bag", "report"):  # the bag commands live in hazard_bag
+        from hazard_bag.cli import main as bag_main
+
+        return bag_main(argv)
     ap = argparse.ArgumentParser(prog="hazard", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run the scenario through the node graph")
+    sub.add_parser("bag", help="bag info | play | export (hazard bag -h)")
+    sub.add_parser("report", help="figures and report.md from bags (hazard report -h)")
     r.add_argument("scenario", nargs="?", default="paper", help="'paper' or a scenario YAML")
     r.add_argument("--policy", choices=("binary", "ternary", "both"), default="both")
     r.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
@@ -168,6 +196,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--json", action="store_true", help="print the JSON of hazard_core.study")
     r.add_argument("--log-dir", help="keep the nodes' logs here")
     r.add_argument("--plot", metavar="FILE.svg", help="also write mass and L2 error plots")
+    r.add_argument("--record", metavar="PATH", help="record every topic into the bag "
+                   "directory PATH (PATH_binary and PATH_ternary with --policy both)")
+    r.add_argument("--compression", choices=("none", "zstd", "lz4"), default="zstd",
+                   help="chunk compression of --record (default zstd)")
     r.add_argument("--stall-timeout", type=float, default=20.0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if not (args.rate > 0 and math.isfinite(args.rate)):
@@ -178,6 +210,12 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return EXIT_USAGE
     policies = ("binary", "ternary") if args.policy == "both" else (args.policy,)
+    for policy in policies:
+        bag = record_path(args, policy)
+        if bag is not None and bag.exists():
+            print(f"hazard run: error: --record {args.record}: {bag} already exists; choose "
+                  "a new bag directory", file=sys.stderr)
+            return EXIT_USAGE
     try:
         scenarios = {p: effective_scenario(args, p) for p in policies}
     except HazardCoreError as exc:

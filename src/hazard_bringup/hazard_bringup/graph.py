@@ -22,6 +22,7 @@ NODES: tuple[tuple[str, str, str], ...] = (
     ("observer", "hazard_observer", "observer"),
     ("guidance", "hazard_guidance", "guidance"),
 )
+RECORDER: tuple[str, str, str] = ("recorder", "hazard_bag", "recorder")
 
 
 class GraphError(RuntimeError):
@@ -63,10 +64,12 @@ class NodeProcess:
 
 
 class NodeGraph:
-    """The plant, observer and guidance processes of one run."""
+    """The plant, observer and guidance processes of one run (and a recorder, if asked)."""
 
     def __init__(self, params: Mapping[str, Sequence[str]], env: Mapping[str, str],
-                 log_dir: Path) -> None:
+                 log_dir: Path, nodes: Sequence[tuple[str, str, str]] = NODES) -> None:
+        """``nodes``: (name, package, executable) of each process, started in this order."""
+        self.nodes = tuple(nodes)
         self.params = params
         self.env = dict(env)
         self.log_dir = log_dir
@@ -76,8 +79,8 @@ class NodeGraph:
     def start(self) -> None:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.started_at = time.monotonic()
-        for name, pkg, exe in NODES:
-            path = find_executable(pkg, exe)
+        paths = [(name, find_executable(pkg, exe)) for name, pkg, exe in self.nodes]
+        for name, path in paths:
             log = self.log_dir / f"{name}.log"
             cmd = [str(path), "--ros-args", *self.params.get(name, ())]
             with open(log, "wb") as fh:
@@ -95,11 +98,13 @@ class NodeGraph:
     def pids(self) -> dict[str, int]:
         return {p.name: p.popen.pid for p in self.procs}
 
-    def stop(self, timeout: float = 5.0) -> dict[str, int]:
-        """SIGINT every node, wait up to ``timeout`` s, then SIGTERM, then SIGKILL."""
+    def stop(self, timeout: float = 5.0, only: Sequence[str] | None = None) -> dict[str, int]:
+        """SIGINT every node (or those named in ``only``), wait up to ``timeout`` s, then
+        SIGTERM, then SIGKILL."""
+        procs = [p for p in self.procs if only is None or p.name in only]
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0),
                           (signal.SIGKILL, 2.0)):
-            alive = [p for p in self.procs if p.popen.poll() is None]
+            alive = [p for p in procs if p.popen.poll() is None]
             if not alive:
                 break
             for p in alive:

@@ -10,6 +10,7 @@ This module is pure Python: it imports neither ``rclpy`` nor any message package
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from typing import Final
 
 from hazard_msgs_py.exceptions import InvalidNameError
@@ -77,6 +78,20 @@ class Topics:
     def measurement(sensor: str) -> str:
         """``"/<sensor>/measurement"``: the reading at the sensor's position (PointCloud2)."""
         return f"/{validate_sensor_name(sensor)}/measurement"
+
+    @staticmethod
+    def graph(sensors: Sequence[str]) -> dict[str, str]:
+        """Every topic of the graph with these sensors -> its type (``pkg/msg/Type``): what a
+        recorder of a whole run subscribes to."""
+        out = {Topics.CLOCK: MsgTypes.CLOCK, Topics.PLANT_FIELD: MsgTypes.FIELD,
+               Topics.OBSERVER_ESTIMATE: MsgTypes.FIELD, Topics.OBSERVER_ERROR: MsgTypes.FIELD,
+               Topics.OBSERVER_L2_ERROR: MsgTypes.L2_ERROR,
+               Topics.DIAGNOSTICS: MsgTypes.DIAGNOSTICS}
+        for s in sensors:
+            out[Topics.measurement(s)] = MsgTypes.MEASUREMENT
+            out[Topics.odom(s)] = MsgTypes.ODOM
+            out[Topics.cmd_vel(s)] = MsgTypes.CMD_VEL
+        return out
 
 
 class MsgTypes:

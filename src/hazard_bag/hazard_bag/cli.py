@@ -1,0 +1,136 @@
+"""``hazard bag info|play|export`` and ``hazard report``: the bag commands of ``hazard``.
+
+    hazard bag info PATH                         topics, types, counts, duration, rates
+    hazard bag play PATH [--rate R] [--topics T ...] [--start-offset S] [--loop]
+    hazard bag export PATH --to csv|npz [--out DIR]
+    hazard report BAG [BAG ...] [--out DIR]      PNG figures and report.md
+
+PATH is a bag directory (metadata.yaml + .mcap) or an .mcap file. Exit codes: 0 done;
+1 the bag cannot be used (the message names the file and the problem); 2 bad arguments;
+130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+
+from hazard_bag.errors import BagError
+from hazard_bag.reader import Bag, open_bag
+
+EXIT_BAG, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
+
+
+def info_text(bag: Bag) -> str:
+    """What ``hazard bag info`` prints: a header, then one row per topic."""
+    dur = bag.duration_s
+    lines = [f"Files:        {bag.file}",
+             f"Duration:     {dur:.3f} s (wall clock of the recording)",
+             f"Messages:     {bag.message_count}"]
+    if bag.damage:
+        lines.append(f"Damaged:      {bag.damage}; {bag.recovered} messages recovered")
+    scenario = bag.custom.get("hazard_guidance.scenario")
+    if bag.is_ours:
+        policy = bag.custom.get("hazard_guidance.policy", "?")
+        lines.append(f"Recorded by:  hazard-guidance (policy {policy}"
+                     + (", scenario stored)" if scenario else ", no scenario stored)"))
+    else:
+        lines.append("Recorded by:  another tool (not a hazard-guidance bag)")
+    width = max([len(t) for t in bag.topics] + [5])
+    type_w = max([len(t.type) for t in bag.topics.values()] + [4])
+    lines.append("")
+    lines.append(f"{'topic':{width}}  {'type':{type_w}}  {'count':>7}  {'rate (Hz)':>9}")
+    for name in sorted(bag.topics):
+        t = bag.topics[name]
+        rate = (t.count - 1) / dur if dur > 0 and t.count > 1 else math.nan
+        lines.append(f"{name:{width}}  {t.type:{type_w}}  {t.count:7d}  {rate:9.1f}")
+    return "\n".join(lines)
+
+
+def _info(args: argparse.Namespace) -> int:
+    print(info_text(open_bag(args.path)))
+    return 0
+
+
+def _play(args: argparse.Namespace) -> int:
+    from hazard_bag.player_node import play
+
+    return play(args)
+
+
+def _export(args: argparse.Namespace) -> int:
+    from hazard_bag.export import export
+
+    for path in export(open_bag(args.path), args.to, args.out):
+        print(path)
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from hazard_bag.report import write_report
+
+    result = write_report([open_bag(p) for p in args.bags], args.out)
+    print(result)
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="hazard", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="command", required=True)
+    bag = sub.add_parser("bag", help="bag info, play, export")
+    verbs = bag.add_subparsers(dest="verb", required=True)
+    info = verbs.add_parser("info", help="topics, types, counts, duration and rates")
+    info.add_argument("path")
+    info.set_defaults(func=_info)
+    play = verbs.add_parser("play", help="publish the bag's messages with their timing")
+    play.add_argument("path")
+    play.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
+    play.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
+    play.add_argument("--start-offset", type=float, default=0.0, metavar="S",
+                      help="skip the first S seconds of the bag")
+    play.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
+    play.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+                      help="before playing, wait until every played topic has N subscribers")
+    play.add_argument("--wait-timeout", type=float, default=30.0, metavar="S",
+                      help="give up waiting for subscribers after S seconds (exit 1)")
+    play.add_argument("--domain-id", type=int, help="ROS domain (default: ROS_DOMAIN_ID)")
+    play.set_defaults(func=_play)
+    export = verbs.add_parser("export", help="decoded numeric series as CSV or NPZ")
+    export.add_argument("path")
+    export.add_argument("--to", choices=("csv", "npz"), required=True)
+    export.add_argument("--out", help="output directory (default: <bag>/export)")
+    export.set_defaults(func=_export)
+    report = sub.add_parser("report", help="figures and report.md from bags")
+    report.add_argument("bags", nargs="+", metavar="BAG")
+    report.add_argument("--out", help="output directory (default: beside the first bag)")
+    report.set_defaults(func=_report)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    if args.command == "bag" and args.verb == "play":
+        if not (args.rate > 0 and math.isfinite(args.rate)):
+            print(f"hazard bag play: error: --rate {args.rate}: allowed > 0", file=sys.stderr)
+            return EXIT_USAGE
+        if not (args.start_offset >= 0 and math.isfinite(args.start_offset)):
+            print(f"hazard bag play: error: --start-offset {args.start_offset}: allowed >= 0",
+                  file=sys.stderr)
+            return EXIT_USAGE
+    name = "hazard " + (f"bag {args.verb}" if args.command == "bag" else args.command)
+    try:
+        code: int = args.func(args)
+        return code
+    except BagError as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        return EXIT_BAG
+    except KeyboardInterrupt:
+        print(f"\n{name}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,205 @@
+"""The recorder node: every topic of the graph (or a given list) into a rosbag2-style MCAP bag.
+
+    ros2 run hazard_bag recorder --ros-args -p output:=bags/run [-p topics:="[/clock, ...]"]
+        [-p compression:=zstd] [-p scenario:=paper]
+
+Subscribes as serialized messages (no deserialization), with the QoS adapted to what the
+publishers offer (all RELIABLE -> RELIABLE, all TRANSIENT_LOCAL -> TRANSIENT_LOCAL, as rosbag2
+does), so a late start still gets the writers' history. Log time = receive time, publish time
+= the writer's source timestamp (ns, wall clock). Topics are found by polling the graph, so
+the recorder can start before or after the nodes; with ``topics`` empty it records every
+topic except ``/rosout`` and ``/parameter_events``.
+
+SIGINT (Ctrl-C) or SIGTERM: the recorder takes what is still queued until the graph has been
+quiet for ``drain`` s, then finalizes the bag (summary, metadata.yaml) and exits 0.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from types import FrameType
+from typing import Any
+
+import rclpy
+import yaml
+from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.utilities import ok, try_shutdown
+
+from hazard_bag.errors import BagError
+from hazard_bag.profiles import profile_dict
+from hazard_bag.reader import message_class
+from hazard_bag.writer import COMPRESSIONS, PROJECT_KEY, BagWriter
+from hazard_msgs_py.runtime import ConfigError, quiet_sub
+
+EXIT_CONFIG = 2
+SKIPPED = ("/rosout", "/parameter_events")
+READER_DEPTH = 10000
+
+
+def recorder_custom_data(scenario: str) -> dict[str, str]:
+    """The project's metadata of a bag: format version, and the scenario it ran (YAML)."""
+    data = {f"{PROJECT_KEY}.format": "1"}
+    if scenario:
+        from hazard_core.scenario import load_scenario
+
+        scn = load_scenario(scenario)
+        data[f"{PROJECT_KEY}.scenario"] = yaml.safe_dump(scn.to_dict(), sort_keys=False)
+        data[f"{PROJECT_KEY}.policy"] = scn.guidance.policy
+    return data
+
+
+class RecorderNode(Node):
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        desc = ParameterDescriptor
+        output = self.declare_parameter("output", "", desc(
+            description="Bag directory to create (required; must not exist)",
+            read_only=True)).value
+        topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, desc(
+            description="Topics to record; empty: every topic but /rosout and "
+            "/parameter_events", read_only=True)).value or []
+        compression = self.declare_parameter("compression", "none", desc(
+            description="Chunk compression: none (rosbag2's default), zstd or lz4",
+            read_only=True)).value
+        chunk_size = self.declare_parameter("chunk_size", 1 << 20, desc(
+            description="MCAP chunk size [bytes]", read_only=True,
+            integer_range=[IntegerRange(from_value=1024, to_value=1 << 30, step=1)])).value
+        scenario = self.declare_parameter("scenario", "", desc(
+            description="Scenario of the run ('paper' or a YAML path), stored in the bag for "
+            "export and report", read_only=True)).value
+        self.drain = float(self.declare_parameter("drain", 0.5, desc(
+            description="On stop, keep taking messages until none came for this long [s]",
+            read_only=True)).value)
+        if not output:
+            raise ConfigError("parameter 'output' is required: the bag directory to create")
+        if compression not in COMPRESSIONS:
+            raise ConfigError(f"parameter 'compression' = {compression!r}: allowed "
+                              + ", ".join(COMPRESSIONS))
+        bad = [t for t in topics if not t.startswith("/")]
+        if bad:
+            raise ConfigError(f"parameter 'topics': '{bad[0]}' is not an absolute topic name")
+        try:
+            custom = recorder_custom_data(str(scenario))
+        except Exception as exc:  # HazardCoreError, OSError: the scenario cannot be used
+            raise ConfigError(f"parameter 'scenario' = {scenario!r}: {exc}") from None
+        try:
+            self.bag = BagWriter(str(output), compression=str(compression),
+                                 chunk_size=int(chunk_size), custom_data=custom)
+        except (BagError, OSError) as exc:
+            raise ConfigError(f"parameter 'output': {exc}") from None
+        self.wanted = list(dict.fromkeys(topics))
+        self.subscribed: dict[str, Any] = {}
+        self.last_message = time.monotonic()
+        self._discover()
+        self.discovery = self.create_timer(0.05, self._discover)
+        what = ", ".join(self.wanted) if self.wanted else "every topic"
+        self.get_logger().info(f"recorder: {what} -> {self.bag.file}")
+
+    def _discover(self) -> None:
+        for name, types in self.get_topic_names_and_types():
+            if name in self.subscribed or not types:
+                continue
+            if self.wanted and name not in self.wanted:
+                continue
+            if not self.wanted and name in SKIPPED:
+                continue
+            pubs = self.get_publishers_info_by_topic(name)
+            if not pubs:
+                continue
+            self._subscribe(name, types[0], pubs)
+        if self.wanted and len(self.subscribed) == len(self.wanted):
+            self.discovery.cancel()  # every listed topic is in; stop polling the graph
+
+    def _subscribe(self, name: str, type_name: str, pubs: Sequence[Any]) -> None:
+        try:
+            cls = message_class(self.bag.file, name, type_name)
+            profiles = [profile_dict(p.qos_profile) for p in pubs]
+            hashes = {str(p.topic_type_hash) for p in pubs}
+            digest = hashes.pop() if len(hashes) == 1 else None
+            self.bag.add_topic(name, type_name, profiles,
+                               digest if digest and digest.startswith("RIHS") else None)
+        except Exception as exc:  # a type we cannot import or define: say so, skip it
+            self.subscribed[name] = None
+            self.get_logger().error(f"recorder: cannot record {name} ({type_name}): {exc}")
+            return
+        reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+        latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                      for p in pubs)
+        qos: QoSProfile = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=READER_DEPTH,
+            reliability=ReliabilityPolicy.RELIABLE if reliable
+            else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
+            else DurabilityPolicy.VOLATILE)
+        write = self.bag.write
+
+        def on_message(data: bytes, info: dict[str, int], topic: str = name) -> None:
+            self.last_message = time.monotonic()
+            write(topic, data, time.time_ns(), int(info.get("source_timestamp", 0)) or None)
+
+        self.subscribed[name] = self.create_subscription(
+            cls, name, on_message, qos,  # type: ignore[arg-type]
+            raw=True, event_callbacks=quiet_sub())
+        self.get_logger().info(f"recorder: recording {name} ({type_name})")
+
+    def finish(self) -> dict[str, int]:
+        self.bag.finish()
+        return self.bag.counts()
+
+
+def main(args: Sequence[str] | None = None) -> None:
+    sys.exit(run_recorder(args))
+
+
+def run_recorder(args: Sequence[str] | None = None) -> int:
+    """Jazzy main with a draining stop: SIGINT/SIGTERM end the spin, queued messages are
+    still taken, the bag is finalized; exit 0 (2 on a configuration error)."""
+    stop = {"asked": False}
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop["asked"] = True
+
+    rclpy.init(args=list(args) if args is not None else None,
+               signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    node: RecorderNode | None = None
+    code = 0
+    try:
+        node = RecorderNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop["asked"] and ok():
+            executor.spin_once(timeout_sec=0.1)
+        deadline = time.monotonic() + 30.0
+        while ok() and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() - node.last_message > node.drain:
+                break
+        counts = node.finish()
+        node.get_logger().info(f"recorder: {sum(counts.values())} messages on "
+                               f"{len(counts)} topics -> {node.bag.file}")
+    except ConfigError as exc:
+        print(f"recorder: error: {exc}", file=sys.stderr)
+        code = EXIT_CONFIG
+    except (KeyboardInterrupt, ExternalShutdownException):
+        if node is not None:
+            node.finish()
+    finally:
+        if node is not None:
+            node.bag.finish()
+            node.destroy_node()
+        try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    main()
