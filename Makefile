@@ -37,11 +37,16 @@ test: build lint
 study: build
 	source $(BIN)/activate && source install/setup.bash && python -m hazard_core.study paper
 
+# The paper study through the graph, recorded into bags/paper_binary and bags/paper_ternary,
+# and the report drawn from those bags (bags/report.md and the PNG figures beside it).
 demo: build
-	source $(BIN)/activate && source install/setup.bash && hazard run paper
+	rm -rf bags/paper_binary bags/paper_ternary
+	source $(BIN)/activate && source install/setup.bash && hazard run paper --record bags/paper \
+		&& hazard report bags/paper_binary bags/paper_ternary --out bags
 
 bench: build
-	source $(BIN)/activate && source install/setup.bash && python bench/core.py && python bench/graph.py
+	source $(BIN)/activate && source install/setup.bash && python bench/core.py && python bench/graph.py \
+		&& python bench/bags.py
 
 clean:
 	rm -rf build install log

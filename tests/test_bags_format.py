@@ -334,7 +334,7 @@ def test_info_lists_topics_counts_and_rates(bag_dir: Path, capsys: pytest.Captur
     out = capsys.readouterr().out
     assert "Messages:     180" in out
     row = next(line for line in out.splitlines() if line.startswith("/plant/field"))
-    name, typ, count, rate = row.split()
+    _name, typ, count, rate = row.split()
     assert (typ, int(count)) == (FIELD_TYPE, 60)
     assert float(rate) == pytest.approx(59 / 59e-6, rel=1e-3)  # 60 messages over 59 us
 

@@ -5,8 +5,9 @@
 The paper scenario on a coarse mesh (10 x 10 elements) for 1.2 s with the ternary policy: long
 enough for the neutral switch (a located event in /diagnostics), small enough to commit
 (zstd chunks). Every topic of the graph is kept except /observer/estimate, which is the
-plant field minus the error and so adds nothing a replay needs. Rerun it only when a change to the numerics or the messages is intended; the
-test then fails until the new bag is committed, which is the point.
+plant field minus the error and so adds nothing a replay needs. Rerun it only when a change
+to the numerics or the messages is intended; the test then fails until the new bag is
+committed, which is the point.
 """
 
 from __future__ import annotations

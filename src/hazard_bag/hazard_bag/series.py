@@ -5,7 +5,7 @@
 one entry per stamp (sim time t_k, s): each sensor's mass, mode and located events (from
 ``/diagnostics``), pose (``/<s>/odom``), commands (``/<s>/cmd_vel``), readings
 (``/<s>/measurement``), the L2 norms (``/observer/l2_error``) and, on request, the fields
-(``/plant/field``, ``/observer/estimate``, ``/observer/error``) as (T, ny, nx) arrays. A stamp
+(``/plant/field``, ``/observer/estimate``, ``/observer/error``) as (T, nx, ny) arrays. A stamp
 recorded twice (history replayed by a restarted publisher) counts once, first copy kept.
 Messages that do not decode are counted in :attr:`RunSeries.bad`, not fatal.
 """
@@ -28,7 +28,8 @@ from hazard_msgs_py import codecs
 from hazard_msgs_py.codecs import CodecError
 from hazard_msgs_py.names import Topics
 
-__all__ = ["FIELD_TOPICS", "FieldSeries", "RunSeries", "SensorSeries", "load_run"]
+__all__ = ["FIELD_TOPICS", "FieldSeries", "RunSeries", "SensorSeries", "bag_scenario",
+           "load_run"]
 
 FIELD_TOPICS = (Topics.PLANT_FIELD, Topics.OBSERVER_ESTIMATE, Topics.OBSERVER_ERROR)
 
@@ -69,7 +70,9 @@ class SensorSeries:
 
 @dataclass
 class FieldSeries:
-    """A field topic: stamps t (T,) s, grid nodes x (nx,), y (ny,) m, values (T, ny, nx)."""
+    """A field topic: stamps t (T,) s, grid nodes x (nx,), y (ny,) m, and values (T, nx, ny):
+    ``values[k, i, j]`` is the field at (x_nodes[i], y_nodes[j]) at t[k], the layout of
+    :func:`hazard_msgs_py.codecs.decode_field` and hazard_core (first index along x)."""
 
     topic: str
     t: FloatArray

@@ -97,7 +97,8 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     nodes = list(NODES)
     if bag is not None:
         topics = ", ".join(Topics.graph([s.name for s in scn.sensors]))
-        params["recorder"] = [*common, "-p", f"output:={bag.resolve()}", "-p", f"topics:=[{topics}]",
+        params["recorder"] = [*common, "-p", f"output:={bag.resolve()}",
+                              "-p", f"topics:=[{topics}]",
                               "-p", f"compression:={args.compression}"]
         nodes.insert(0, RECORDER)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
