@@ -37,13 +37,13 @@ from typing import Any
 from report import rounded, table  # bench/report.py (the script's folder is on sys.path)
 
 
-def hazard_run(extra: list[str], domain: int) -> dict[str, Any]:
-    cmd = ["hazard", "run", "paper", "--policy", "binary", "--json", "--domain-id",
+def hazard_run(extra: list[str], domain: int, policy: str = "binary") -> dict[str, Any]:
+    cmd = ["hazard", "run", "paper", "--policy", policy, "--json", "--domain-id",
            str(domain), *extra]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr[-2000:]}")
-    timing: dict[str, Any] = json.loads(proc.stdout)["timing"]["binary"]
+    timing: dict[str, Any] = json.loads(proc.stdout)["timing"][policy]
     return timing
 
 
@@ -70,7 +70,7 @@ def main() -> int:
                 print(f"run {i + 1}/{args.runs} {'recorded' if rec else 'plain   '}: "
                       f"{(recorded if rec else plain)[-1]:.2f} s", file=sys.stderr)
         ternary = tmp / "ternary"
-        t = hazard_run(["--policy", "ternary", "--record", str(ternary)], 150)
+        hazard_run(["--record", str(ternary)], random.randint(100, 230), "ternary")
         from hazard_bag.reader import open_bag
         from hazard_bag.report import write_report
 

@@ -100,3 +100,50 @@ def test_nan_reading_marks_the_sensor_inoperative(make_scenario: Callable[..., A
     assert [e.mode for e in g.events["s0"]] == [Mode.INOPERATIVE]
     with pytest.raises(ValueError, match="not after"):
         g.update(1, pos, np.array([0.1]), err)
+
+
+@pytest.mark.parametrize("policy", ["binary", "ternary"])
+def test_a_restored_guidance_resumes_exactly(make_scenario: Callable[..., Any],
+                                             policy: str) -> None:
+    """state() -> JSON -> restore() into a fresh Guidance mid-run (after the averse latch for
+    one sensor, and after the other's death) continues bit for bit like the uninterrupted one,
+    and a gap of missed steps is bridged by the trapezoid of the readings at its two ends."""
+    import json
+
+    readings = [0.9, 1.3]
+    a = _guidance(make_scenario, policy, readings)
+    err = _error_field(a)
+    pos = np.array([[0.3, 0.5], [0.5, 0.5]])
+    vals = np.array(readings)
+    outs_a = [a.update(k, pos, vals, err) for k in range(60)]
+    b = _guidance(make_scenario, policy, readings)
+    for k in range(30):
+        b.update(k, pos, vals, err)
+    assert Mode.AVERSE in [m.mode for m in b.machines]  # the latch must survive
+    c = _guidance(make_scenario, policy, readings)
+    c.restore(json.loads(json.dumps(b.state())))
+    outs_c = [c.update(k, pos, vals, err) for k in range(30, 60)]
+    for oa, oc in zip(outs_a[30:], outs_c, strict=True):
+        assert [h.mass for h in oa.health] == [h.mass for h in oc.health]
+        assert [h.mode for h in oa.health] == [h.mode for h in oc.health]
+        np.testing.assert_array_equal(oa.commands, oc.commands)
+    assert c.events == a.events
+    assert c.meters[1].alive is False and c.meters[1].m == 5.0
+    # a gap: steps 31..39 never seen; the mass keeps growing across it, never resets
+    d = _guidance(make_scenario, policy, readings)
+    d.restore(b.state())
+    out = d.update(40, pos, vals, err)
+    assert out.health[0].mass == pytest.approx(b.meters[0].m + 0.9 * 11 * DT, abs=1e-12)
+
+
+def test_restore_rejects_a_state_of_another_scenario(make_scenario: Callable[..., Any]) -> None:
+    g = _guidance(make_scenario, "binary", [0.9])
+    state = g.state()
+    other = _guidance(make_scenario, "binary", [0.9, 0.9])
+    with pytest.raises(ValueError, match="sensors"):
+        other.restore(state)
+    state["sensors"]["s0"]["m"] = 99.0
+    with pytest.raises(ValueError, match="mass 99.0 not in"):
+        g.restore(state)
+    with pytest.raises(ValueError, match="lacks"):
+        g.restore({"sensors": {}})

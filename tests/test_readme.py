@@ -19,6 +19,14 @@ def test_readme_parameter_table_is_the_declared_one() -> None:
         "README parameter table is stale: paste `python -m hazard_msgs_py.params`")
 
 
+def test_readme_recorder_table_is_the_declared_one() -> None:
+    from hazard_bag.recorder_node import parameter_table
+
+    assert parameter_table() in (ROOT / "README.md").read_text(), (
+        "README recorder parameter table is stale: paste hazard_bag.recorder_node."
+        "parameter_table()")
+
+
 def test_readme_gives_the_two_setup_commands() -> None:
     readme = (ROOT / "README.md").read_text()
     assert "make demo" in readme and "make test" in readme

@@ -42,6 +42,29 @@ from hazard_msgs_py.runtime import ConfigError, quiet_sub
 EXIT_CONFIG = 2
 SKIPPED = ("/rosout", "/parameter_events")
 READER_DEPTH = 10000
+POLL_S = 0.005
+
+
+PARAMETERS: tuple[tuple[str, Any, str, str], ...] = (
+    ("output", "", "", "Bag directory to create (required; must not exist)"),
+    ("topics", Parameter.Type.STRING_ARRAY, "",
+     "Topics to record; empty: every topic but /rosout and /parameter_events"),
+    ("compression", "none", "", "Chunk compression: none (rosbag2's default), zstd or lz4"),
+    ("chunk_size", 1 << 20, "bytes", "MCAP chunk size"),
+    ("scenario", "", "", "Scenario of the run ('paper' or a YAML path), stored in the bag for "
+     "export and report"),
+    ("drain", 0.5, "s", "On stop, keep taking messages until none came for this long"),
+)
+"""(name, default, units, description) of the recorder's parameters, all read-only."""
+
+
+def parameter_table() -> str:
+    """The README's table of the recorder's parameters."""
+    rows = ["| parameter | default | units | description |", "|---|---|---|---|"]
+    for name, default, units, text in PARAMETERS:
+        shown = "[]" if isinstance(default, Parameter.Type) else repr(default)
+        rows.append(f"| `{name}` | `{shown}` | {units} | {text} |")
+    return "\n".join(rows)
 
 
 def recorder_custom_data(scenario: str) -> dict[str, str]:
@@ -59,25 +82,16 @@ def recorder_custom_data(scenario: str) -> dict[str, str]:
 class RecorderNode(Node):
     def __init__(self) -> None:
         super().__init__("recorder")
-        desc = ParameterDescriptor
-        output = self.declare_parameter("output", "", desc(
-            description="Bag directory to create (required; must not exist)",
-            read_only=True)).value
-        topics = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, desc(
-            description="Topics to record; empty: every topic but /rosout and "
-            "/parameter_events", read_only=True)).value or []
-        compression = self.declare_parameter("compression", "none", desc(
-            description="Chunk compression: none (rosbag2's default), zstd or lz4",
-            read_only=True)).value
-        chunk_size = self.declare_parameter("chunk_size", 1 << 20, desc(
-            description="MCAP chunk size [bytes]", read_only=True,
-            integer_range=[IntegerRange(from_value=1024, to_value=1 << 30, step=1)])).value
-        scenario = self.declare_parameter("scenario", "", desc(
-            description="Scenario of the run ('paper' or a YAML path), stored in the bag for "
-            "export and report", read_only=True)).value
-        self.drain = float(self.declare_parameter("drain", 0.5, desc(
-            description="On stop, keep taking messages until none came for this long [s]",
-            read_only=True)).value)
+        values = {name: self.declare_parameter(name, default, ParameterDescriptor(
+            description=f"{text} [{units}]" if units else text, read_only=True,
+            integer_range=[IntegerRange(from_value=1024, to_value=1 << 30, step=1)]
+            if name == "chunk_size" else [])).value
+            for name, default, units, text in PARAMETERS}
+        output, compression, scenario = values["output"], values["compression"], \
+            values["scenario"]
+        topics = values["topics"] or []
+        chunk_size = values["chunk_size"]
+        self.drain = float(values["drain"])
         if not output:
             raise ConfigError("parameter 'output' is required: the bag directory to create")
         if compression not in COMPRESSIONS:
@@ -98,8 +112,14 @@ class RecorderNode(Node):
         self.wanted = list(dict.fromkeys(topics))
         self.subscribed: dict[str, Any] = {}
         self.last_message = time.monotonic()
+        # The subscriptions live on a hidden node that no executor spins: a timer takes
+        # whatever has arrived on all of them every POLL_S, instead of one executor wake per
+        # message (the recorder shares 2 cores with the graph it records).
+        self.io = rclpy.create_node("_recorder_io", context=self.context,
+                                    start_parameter_services=False)
         self._discover()
         self.discovery = self.create_timer(0.05, self._discover)
+        self.poller = self.create_timer(POLL_S, self.poll)
         what = ", ".join(self.wanted) if self.wanted else "every topic"
         self.get_logger().info(f"recorder: {what} -> {self.bag.file}")
 
@@ -139,20 +159,38 @@ class RecorderNode(Node):
             else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
             else DurabilityPolicy.VOLATILE)
-        write = self.bag.write
-
-        def on_message(data: bytes, info: dict[str, int], topic: str = name) -> None:
-            self.last_message = time.monotonic()
-            write(topic, data, time.time_ns(), int(info.get("source_timestamp", 0)) or None)
-
-        self.subscribed[name] = self.create_subscription(
-            cls, name, on_message, qos,  # type: ignore[arg-type]
-            raw=True, event_callbacks=quiet_sub())
+        self.subscribed[name] = self.io.create_subscription(
+            cls, name, lambda _msg: None, qos, raw=True, event_callbacks=quiet_sub())
         self.get_logger().info(f"recorder: recording {name} ({type_name})")
 
+    def poll(self) -> int:
+        """Take and write every message that has arrived; returns how many."""
+        n = 0
+        write = self.bag.write
+        for name, sub in self.subscribed.items():
+            if sub is None:
+                continue
+            handle = sub.handle
+            while True:
+                with handle:
+                    got = handle.take_message(sub.msg_type, True)
+                if got is None:
+                    break
+                data, info = got
+                write(name, data, time.time_ns(), int(info.get("source_timestamp", 0)) or None)
+                n += 1
+        if n:
+            self.last_message = time.monotonic()
+        return n
+
     def finish(self) -> dict[str, int]:
+        self.poll()
         self.bag.finish()
         return self.bag.counts()
+
+    def destroy_node(self) -> None:
+        self.io.destroy_node()
+        super().destroy_node()
 
 
 def main(args: Sequence[str] | None = None) -> None:

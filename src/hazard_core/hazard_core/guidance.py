@@ -10,7 +10,9 @@ eq. (13) the speed. With ``mass_coupling: collective`` the modes follow the sens
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -64,6 +66,53 @@ class Guidance:
 
     def operative(self) -> list[bool]:
         return [m.alive for m in self.meters]
+
+    def state(self) -> dict[str, Any]:
+        """Everything a restarted guidance needs to resume where this one is: the last step,
+        each sensor's exposure (mass, last reading, death) and mode (the averse latch), and
+        the events so far. Plain JSON types; floats round-trip exactly through JSON."""
+        return {
+            "k": self.k,
+            "sensors": {
+                spec.name: {
+                    "m": meter.m, "alive": meter.alive, "death_time": meter.death_time,
+                    "last_t": meter.last_t, "last_z": meter.last_z, "mode": machine.mode.value,
+                    "events": [[e.t, e.mode.value, e.m] for e in self.events[spec.name]],
+                }
+                for spec, meter, machine in zip(self.scenario.sensors, self.meters,
+                                                self.machines, strict=True)
+            },
+        }
+
+    def restore(self, state: Mapping[str, Any]) -> None:
+        """Resume from :meth:`state` of a guidance of the same scenario.
+
+        A sensor's exposure is physical: it is never reset. The next :meth:`update` continues
+        the mass integral from the last reading kept here (trapezoid), across any gap.
+        Raises ValueError if ``state`` does not fit this scenario (names, values).
+        """
+        try:
+            k = int(state["k"])
+            sensors = state["sensors"]
+            if set(sensors) != {s.name for s in self.scenario.sensors}:
+                raise ValueError(f"sensors {sorted(sensors)} are not the scenario's "
+                                 f"{sorted(s.name for s in self.scenario.sensors)}")
+            for spec, meter, machine in zip(self.scenario.sensors, self.meters, self.machines,
+                                            strict=True):
+                st = sensors[spec.name]
+                m = float(st["m"])
+                if not (math.isfinite(m) and 0.0 <= m <= meter.m_max):
+                    raise ValueError(f"sensor {spec.name}: mass {m!r} not in [0, m_max]")
+                meter.m, meter.alive = m, bool(st["alive"])
+                meter.death_time = None if st["death_time"] is None else float(st["death_time"])
+                meter.last_t = None if st["last_t"] is None else float(st["last_t"])
+                meter.last_z = float(st["last_z"])
+                machine.mode = Mode(st["mode"])
+                self.events[spec.name] = [Event(float(t), Mode(mode), float(em))
+                                          for t, mode, em in st["events"]]
+        except (KeyError, TypeError) as exc:
+            raise ValueError(f"guidance state lacks or mistypes {exc}") from None
+        self.k = k
 
     def update(self, k: int, positions: FloatArray, values: FloatArray,
                error: FloatArray) -> GuidanceOutput:
