@@ -1,11 +1,13 @@
 """``hazard run``: the paper study through the three-process node graph.
 
     hazard run [SCENARIO] [--policy binary|ternary|both] [--mode lockstep|realtime] [--rate R]
-               [--duration S] [--sensors N] [--domain-id N] [--json] [--log-dir DIR]
+               [--duration S] [--sensors N] [--domain-id N] [--discovery-range R]
+               [--json] [--log-dir DIR]
                [--record PATH [--compression none|zstd|lz4]]
 
 Starts hazard_plant, hazard_observer and hazard_guidance as separate OS processes with the
-scenario's parameters, on an isolated ROS domain unless ``--domain-id`` is given, one run per
+scenario's parameters, on an isolated ROS domain (a random domain id unless ``--domain-id``
+is given; discovery on localhost only unless ``--discovery-range`` says otherwise), one run per
 policy. It shows the sim time when attached to a terminal, forwards Ctrl-C, stops every child
 cleanly, and exits non-zero naming the node if one fails. It prints the same summary as
 ``python -m hazard_core.study``: the event table next to the paper's, or with ``--json`` the
@@ -39,6 +41,7 @@ from hazard_core.study import event_table, write_plot
 from hazard_msgs_py.names import Topics
 
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
+DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
 
 
 class RunFailedError(RuntimeError):
@@ -101,7 +104,8 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
                               "-p", f"topics:=[{topics}]",
                               "-p", f"compression:={args.compression}"]
         nodes.insert(0, RECORDER)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain),
+               ROS_AUTOMATIC_DISCOVERY_RANGE=args.discovery_range)
     log_dir = Path(args.log_dir) / policy if args.log_dir else workdir / policy
     graph = NodeGraph(params, env, log_dir, nodes)
     monitor = RunMonitor(scn)
@@ -193,7 +197,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="realtime: sim seconds per wall second (default 1)")
     r.add_argument("--duration", type=float, help="override time.t_end (s)")
     r.add_argument("--sensors", type=int, help="number of sensors")
-    r.add_argument("--domain-id", type=int, help="ROS domain (default: a random free one)")
+    r.add_argument("--domain-id", type=int,
+                   help="ROS domain (default: a random one in 100..230, so that runs and "
+                   "other ROS graphs on the network do not see each other)")
+    r.add_argument("--discovery-range", choices=DISCOVERY_RANGES, default="LOCALHOST",
+                   help="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default LOCALHOST: the "
+                   "graph is invisible to other machines; SUBNET to watch it from another one; "
+                   "ROS_STATIC_PEERS, if set, is passed on)")
     r.add_argument("--json", action="store_true", help="print the JSON of hazard_core.study")
     r.add_argument("--log-dir", help="keep the nodes' logs here")
     r.add_argument("--plot", metavar="FILE.svg", help="also write mass and L2 error plots")
@@ -223,7 +233,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hazard run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     domain = args.domain_id if args.domain_id is not None else random.randint(100, 230)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = args.discovery_range
     # Fast discovery for a graph that starts all at once, unless the user has a profile.
     os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
                           str(resources.files("hazard_bringup") / "fastdds_discovery.xml"))
