@@ -82,7 +82,6 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
              workdir: Path, show: bool) -> tuple[dict[str, Any], dict[str, float]]:
     """One policy through the graph; returns (run record, timing figures)."""
     from rclpy.executors import SingleThreadedExecutor
-    from rclpy.task import Future
 
     from hazard_bringup.monitor import RunMonitor
 
@@ -111,13 +110,14 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     monitor = RunMonitor(scn)
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
-    never: Future = Future()  # spin_until_future_complete(never, T) = spin everything for T s
     t0 = time.monotonic()
     last_progress, last_clock = t0, -1
     try:
         graph.start()
         while not monitor.done:
-            executor.spin_until_future_complete(never, timeout_sec=0.1)
+            # spin_once, not spin_until_future_complete on a never-done Future: rclpy 7.1.6
+            # adds a wake callback to that Future on every call (0.6 kB a step, for good)
+            executor.spin_once(timeout_sec=0.1)
             dead = graph.failed()
             if dead is not None:
                 graph.stop()
