@@ -143,7 +143,7 @@ def test_restore_rejects_a_state_of_another_scenario(make_scenario: Callable[...
     with pytest.raises(ValueError, match="sensors"):
         other.restore(state)
     state["sensors"]["s0"]["m"] = 99.0
-    with pytest.raises(ValueError, match="mass 99.0 not in"):
+    with pytest.raises(ValueError, match=r"mass 99\.0 not in"):
         g.restore(state)
     with pytest.raises(ValueError, match="lacks"):
         g.restore({"sensors": {}})

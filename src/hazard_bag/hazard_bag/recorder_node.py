@@ -6,9 +6,11 @@
 Subscribes as serialized messages (no deserialization), with the QoS adapted to what the
 publishers offer (all RELIABLE -> RELIABLE, all TRANSIENT_LOCAL -> TRANSIENT_LOCAL, as rosbag2
 does), so a late start still gets the writers' history. Log time = receive time, publish time
-= the writer's source timestamp (ns, wall clock). Topics are found by polling the graph, so
-the recorder can start before or after the nodes; with ``topics`` empty it records every
-topic except ``/rosout`` and ``/parameter_events``.
+= the writer's source timestamp (ns, wall clock). Listed topics of the hazard contract
+(``hazard_msgs_py``) are subscribed at once with the contract's type and QoS, so the recorder
+is in place before the run starts; other topics are found by polling the graph, so the
+recorder can start before or after their nodes. With ``topics`` empty it records every topic
+except ``/rosout`` and ``/parameter_events``.
 
 SIGINT (Ctrl-C) or SIGTERM: the recorder takes what is still queued until the graph has been
 quiet for ``drain`` s, then finalizes the bag (summary, metadata.yaml) and exits 0.
@@ -16,6 +18,7 @@ quiet for ``drain`` s, then finalizes the bag (summary, metadata.yaml) and exits
 
 from __future__ import annotations
 
+import re
 import signal
 import sys
 import time
@@ -37,11 +40,14 @@ from hazard_bag.errors import BagError
 from hazard_bag.profiles import profile_dict
 from hazard_bag.reader import message_class
 from hazard_bag.writer import COMPRESSIONS, PROJECT_KEY, BagWriter
+from hazard_msgs_py import qos
+from hazard_msgs_py.names import MsgTypes, Topics
 from hazard_msgs_py.runtime import ConfigError, quiet_sub
 
 EXIT_CONFIG = 2
 SKIPPED = ("/rosout", "/parameter_events")
 READER_DEPTH = 10000
+_SENSOR_TOPIC = re.compile(r"/[A-Za-z][A-Za-z0-9_]*/(cmd_vel|odom|measurement)")
 POLL_S = 0.005
 
 
@@ -56,6 +62,24 @@ PARAMETERS: tuple[tuple[str, Any, str, str], ...] = (
     ("drain", 0.5, "s", "On stop, keep taking messages until none came for this long"),
 )
 """(name, default, units, description) of the recorder's parameters, all read-only."""
+
+
+def contract_topic(name: str) -> tuple[str, QoSProfile] | None:
+    """(type, QoS) of a topic of the hazard contract (hazard_msgs_py), or None."""
+    fixed = {Topics.CLOCK: (MsgTypes.CLOCK, qos.CLOCK),
+             Topics.PLANT_FIELD: (MsgTypes.FIELD, qos.FIELDS),
+             Topics.OBSERVER_ESTIMATE: (MsgTypes.FIELD, qos.FIELDS),
+             Topics.OBSERVER_ERROR: (MsgTypes.FIELD, qos.FIELDS),
+             Topics.OBSERVER_L2_ERROR: (MsgTypes.L2_ERROR, qos.STREAM),
+             Topics.DIAGNOSTICS: (MsgTypes.DIAGNOSTICS, qos.DIAGNOSTICS)}
+    if name in fixed:
+        return fixed[name]
+    m = _SENSOR_TOPIC.fullmatch(name)
+    if m is None:
+        return None
+    kinds = {"cmd_vel": MsgTypes.CMD_VEL, "odom": MsgTypes.ODOM,
+             "measurement": MsgTypes.MEASUREMENT}
+    return kinds[m.group(1)], qos.LOCKSTEP
 
 
 def parameter_table() -> str:
@@ -117,11 +141,22 @@ class RecorderNode(Node):
         # message (the recorder shares 2 cores with the graph it records).
         self.io = rclpy.create_node("_recorder_io", context=self.context,
                                     start_parameter_services=False)
-        self._discover()
         self.discovery = self.create_timer(0.05, self._discover)
+        self._subscribe_contract_topics()
+        self._discover()
         self.poller = self.create_timer(POLL_S, self.poll)
         what = ", ".join(self.wanted) if self.wanted else "every topic"
         self.get_logger().info(f"recorder: {what} -> {self.bag.file}")
+
+    def _subscribe_contract_topics(self) -> None:
+        """Listed topics of the hazard contract are subscribed at once, with the contract's
+        type and QoS, before their publishers are discovered: the recorder is then in place
+        before the run starts, whatever the discovery order."""
+        for name in self.wanted:
+            known = contract_topic(name)
+            if known is not None and name not in self.subscribed:
+                type_name, profile = known
+                self._subscribe(name, type_name, [], profile)
 
     def _discover(self) -> None:
         for name, types in self.get_topic_names_and_types():
@@ -138,10 +173,12 @@ class RecorderNode(Node):
         if self.wanted and len(self.subscribed) == len(self.wanted):
             self.discovery.cancel()  # every listed topic is in; stop polling the graph
 
-    def _subscribe(self, name: str, type_name: str, pubs: Sequence[Any]) -> None:
+    def _subscribe(self, name: str, type_name: str, pubs: Sequence[Any],
+                   contract: QoSProfile | None = None) -> None:
         try:
             cls = message_class(self.bag.file, name, type_name)
-            profiles = [profile_dict(p.qos_profile) for p in pubs]
+            offered = [p.qos_profile for p in pubs] if contract is None else [contract]
+            profiles = [profile_dict(q) for q in offered]
             hashes = {str(p.topic_type_hash) for p in pubs}
             digest = hashes.pop() if len(hashes) == 1 else None
             self.bag.add_topic(name, type_name, profiles,
@@ -150,17 +187,16 @@ class RecorderNode(Node):
             self.subscribed[name] = None
             self.get_logger().error(f"recorder: cannot record {name} ({type_name}): {exc}")
             return
-        reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
-        latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
-                      for p in pubs)
-        qos: QoSProfile = QoSProfile(
+        reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+        latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+        request: QoSProfile = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=READER_DEPTH,
             reliability=ReliabilityPolicy.RELIABLE if reliable
             else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
             else DurabilityPolicy.VOLATILE)
         self.subscribed[name] = self.io.create_subscription(
-            cls, name, lambda _msg: None, qos, raw=True, event_callbacks=quiet_sub())
+            cls, name, lambda _msg: None, request, raw=True, event_callbacks=quiet_sub())
         self.get_logger().info(f"recorder: recording {name} ({type_name})")
 
     def poll(self) -> int:

@@ -430,6 +430,9 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     t = _Section(root.raw("time", {}), "time", ("t_end", "dt", "scheme"))
     t_end = t.number("t_end", 10.0, lo=0.0, lo_open=True)
     dt = t.number("dt", 0.01, lo=0.0, hi=t_end, lo_open=True)
+    if not math.isfinite(t_end / dt):
+        raise ScenarioError("time.dt", dt, f"a step that divides t_end = {t_end!r} into a "
+                                           "finite number of steps")
     time = TimeSpec(t_end, dt, t.choice("scheme", "bdf2", SCHEMES))
     root.out["time"] = t.out
 
@@ -561,12 +564,25 @@ def scenario_path(name_or_path: str | Path) -> Path:
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
-    """Load and validate a shipped scenario by name or a YAML file by path."""
+    """Load and validate a shipped scenario by name or a YAML file by path.
+
+    Every problem with the file (unreadable, not UTF-8, not YAML, nested too deeply for the
+    parser) is a one-line ScenarioError for the key ``scenario``.
+    """
     path = scenario_path(name_or_path)
     try:
-        data = yaml.safe_load(path.read_text())
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = " ".join(str(exc).split())
+        raise ScenarioError("scenario", str(path), f"a readable UTF-8 YAML file ({reason})") \
+            from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
-        raise ScenarioError("scenario", str(path), f"valid YAML ({exc})") from None
+        reason = " ".join(str(exc).split())
+        raise ScenarioError("scenario", str(path), f"valid YAML ({reason})") from None
+    except RecursionError:
+        raise ScenarioError("scenario", str(path), "YAML nested less deeply") from None
     return scenario_from_dict(data)
 
 

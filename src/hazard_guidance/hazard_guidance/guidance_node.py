@@ -7,12 +7,29 @@ holds still, and the lockstep cycle still closes when every sensor is inoperativ
 sensors' health on ``/diagnostics``: level OK when
 sensitive, WARN neutral, ERROR averse, STALE inoperative, with mass, m_thresh, m_max, mode,
 life left and the step's located events.
+
+Every input is validated first (:mod:`hazard_msgs_py.validate`); a bad one is dropped, counted
+and reported (the node's status ``guidance`` on ``/diagnostics``, beside the sensors'). A
+finite reading from a sensor whose mass has reached m_max is rejected: an inoperative sensor
+sends NaN.
+
+With ``state_file`` set, the guidance writes its state (each sensor's mass, last reading, mode
+and events; hazard_core.Guidance.state) there after every step, and a guidance started on an
+existing file resumes from it: a sensor's exposure is physical and is never reset. The steps
+it missed are recomputed from the publishers' history where it still holds them (the mass
+integral bridges any gap with the trapezoid of its two ends), without sending their stale
+commands again.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -22,19 +39,61 @@ from sensor_msgs.msg import PointCloud2
 
 from hazard_core.guidance import Guidance
 from hazard_core.policy import Mode
-from hazard_msgs_py import codecs, qos
-from hazard_msgs_py.codecs import CodecError, FieldData, Measurement, SensorHealth
+from hazard_core.scenario import Scenario
+from hazard_msgs_py import codecs, qos, validate
+from hazard_msgs_py.codecs import FieldData, Measurement, SensorHealth
 from hazard_msgs_py.names import Topics
-from hazard_msgs_py.runtime import configure, quiet_pub, quiet_sub, run
+from hazard_msgs_py.runtime import (
+    ConfigError,
+    RejectionReporter,
+    configure,
+    quiet_pub,
+    quiet_sub,
+    run,
+    sim_now_ns,
+)
 from hazard_msgs_py.sync import StampSync
+from hazard_msgs_py.validate import Rejection
 
 ERROR = "/error"
+
+
+class StateFile:
+    """The guidance's state on disk (JSON), replaced atomically after every step, tagged with
+    a digest of the scenario so a file from another run cannot be resumed by mistake."""
+
+    def __init__(self, path: str, scenario: Scenario) -> None:
+        self.path = Path(path)
+        data = json.dumps(scenario.to_dict(), sort_keys=True, default=str)
+        self.digest = hashlib.sha256(data.encode()).hexdigest()[:16]
+        self._tmp = self.path.with_name(self.path.name + ".tmp")
+
+    def load(self) -> dict[str, Any] | None:
+        """The saved guidance state, None if there is no file; ValueError if unusable."""
+        try:
+            text = self.path.read_text()
+        except FileNotFoundError:
+            return None
+        except OSError as exc:
+            raise ValueError(exc.strerror or str(exc)) from None
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"not JSON ({exc.msg})") from None
+        if not isinstance(data, dict) or data.get("scenario") != self.digest:
+            raise ValueError("it was written for another scenario; delete it to start afresh")
+        state: dict[str, Any] = data["guidance"]
+        return state
+
+    def save(self, state: dict[str, Any]) -> None:
+        self._tmp.write_text(json.dumps({"scenario": self.digest, "guidance": state}))
+        os.replace(self._tmp, self.path)
 
 
 class GuidanceNode(Node):
     def __init__(self) -> None:
         super().__init__("guidance")
-        scenario, _ = configure(self, "guidance")
+        scenario, settings = configure(self, "guidance")
         self.scenario = scenario
         self.core = Guidance(scenario)
         self.mesh = self.core.mesh
@@ -51,31 +110,61 @@ class GuidanceNode(Node):
                                      event_callbacks=quiet_sub())
         self.create_subscription(PointCloud2, Topics.OBSERVER_ERROR, self._on_error, qos.FIELDS,
                                  event_callbacks=quiet_sub())
-        self.bad_messages = 0
+        self.expected = validate.Expected.from_scenario(scenario, self.mesh.x_nodes,
+                                                        self.mesh.y_nodes)
+        self.meters = dict(zip(self.names, self.core.meters, strict=True))
+        self.reporter = RejectionReporter(self, "guidance", lambda: self.sync.last_done or 0,
+                                          publisher=self.pub_diag)
+        self.state = StateFile(settings["state_file"], scenario) if settings["state_file"] \
+            else None
+        self.catching_up = False
+        self.newest_reading = -1
+        resumed = self._resume()
         self.get_logger().info(
-            f"guidance: {len(self.names)} sensor(s), policy {scenario.guidance.policy}")
+            f"guidance: {len(self.names)} sensor(s), policy {scenario.guidance.policy}"
+            + (f"; {resumed}" if resumed else ""))
 
-    def _bad(self, topic: str, exc: Exception) -> None:
-        self.bad_messages += 1
-        self.get_logger().warn(f"dropped a bad message on {topic}: {exc}",
-                               throttle_duration_sec=5.0)
+    def _resume(self) -> str:
+        """Restore the guidance from its state file, if there is one (a restart)."""
+        if self.state is None:
+            return ""
+        try:
+            saved = self.state.load()
+        except ValueError as exc:
+            raise ConfigError(f"parameter 'state_file' = '{self.state.path}': cannot resume "
+                              f"from it: {exc}") from None
+        if saved is None:
+            return f"keeping its state in {self.state.path}"
+        self.core.restore(saved)
+        self.sync.last_done = self.core.k * self.dt_ns  # older stamps are history: skip
+        self.catching_up = True
+        masses = ", ".join(f"{h} m = {st['m']:.4g} ({st['mode']})"
+                           for h, st in saved["sensors"].items())
+        return (f"resumed from {self.state.path} after t = {self.core.k * self.dt_ns / 1e9:g}"
+                f" s: {masses}")
+
+    def _accept(self, topic: str, key: str, got: Measurement | FieldData | Rejection) -> None:
+        if not isinstance(got, Rejection) and self.sync.holds(key, got.stamp_ns):
+            got = validate.duplicate(got.stamp_ns)
+        if isinstance(got, Rejection):
+            self.reporter.reject(topic, got)
+            return
+        if key != ERROR and got.stamp_ns > self.newest_reading:
+            self.newest_reading = got.stamp_ns
+        self._process(self.sync.add(key, got.stamp_ns, got))
 
     def _on_measurement(self, name: str, msg: PointCloud2) -> None:
-        try:
-            m = codecs.decode_measurement(msg)
-            self.mesh.locate(m.x, m.y)
-        except (CodecError, ValueError) as exc:
-            self._bad(Topics.measurement(name), exc)
-            return
-        self._process(self.sync.add(name, m.stamp_ns, m))
+        operative = self.meters[name].alive
+        got = validate.check_in_window(
+            lambda w: validate.check_measurement(msg, self.expected, name, w, operative),
+            self.sync.last_done, self.dt_ns, lambda: sim_now_ns(self))
+        self._accept(Topics.measurement(name), name, got)
 
     def _on_error(self, msg: PointCloud2) -> None:
-        try:
-            f = codecs.decode_field(msg, self.mesh.full_shape)
-        except CodecError as exc:
-            self._bad(Topics.OBSERVER_ERROR, exc)
-            return
-        self._process(self.sync.add(ERROR, f.stamp_ns, f))
+        got = validate.check_in_window(
+            lambda w: validate.check_field(msg, self.expected, w, "error field"),
+            self.sync.last_done, self.dt_ns, lambda: sim_now_ns(self))
+        self._accept(Topics.OBSERVER_ERROR, ERROR, got)
 
     def _process(self, ready: list[tuple[int, dict[str, Measurement | FieldData]]]) -> None:
         for stamp, items in ready:
@@ -87,18 +176,25 @@ class GuidanceNode(Node):
             values = np.array([m.value for m in meas if isinstance(m, Measurement)])
             try:
                 out = self.core.update(k, positions, values, err.values)
-            except ValueError as exc:
-                self._bad("measurements", exc)
+            except ValueError as exc:  # validated inputs: should not happen
+                self.get_logger().error(f"guidance: step {k} failed: {exc}")
                 continue
-            for i, pub in enumerate(self.pub_cmd):  # inoperative sensors get zero: hold still
-                vx, vy = out.commands[i]
-                pub.publish(codecs.encode_cmd_vel(float(vx), float(vy), stamp))
+            # After a restart, steps the plant has already left are recomputed from their
+            # history (the mass must integrate them) but their commands would only be stale.
+            if self.catching_up and stamp >= self.newest_reading:
+                self.catching_up = False
+            if not self.catching_up:
+                for i, pub in enumerate(self.pub_cmd):  # inoperative sensors get zero
+                    vx, vy = out.commands[i]
+                    pub.publish(codecs.encode_cmd_vel(float(vx), float(vy), stamp))
             events: dict[str, list[tuple[float, str, float]]] = {n: [] for n in self.names}
             for name, ev in out.events:
                 events[name].append((ev.t, ev.mode.value, ev.m))
             healths = [SensorHealth(h.name, h.mode.value, h.mass, h.m_thresh, h.m_max,
                                     tuple(events[h.name])) for h in out.health]
             self.pub_diag.publish(codecs.encode_diagnostics(healths, stamp))
+            if self.state is not None:  # after publishing: a crash in between recomputes k
+                self.state.save(self.core.state())
             for name, ev in out.events:
                 log = self.get_logger().warn if ev.mode is not Mode.SENSITIVE else \
                     self.get_logger().info

@@ -111,17 +111,26 @@ NODE_SPECS: dict[str, tuple[Spec, ...]] = {
         Spec("odom_every", "Publish odometry every N steps", "", 1, 1000000),
         Spec("min_clock_subscribers", "Start only once this many nodes subscribe /clock "
              "(hazard run: 3, the observer, the guidance and its monitor)", "", 0, 1000),
+        Spec("peer_timeout", "Lockstep: exit 1 when a sensor's command has not come for this "
+             "long (0: wait for ever)", "s", 0.0, math.inf),
+        Spec("wait_log_period", "Lockstep: while a command is missing, say so this often", "s",
+             0.0, math.inf),
     ),
     "observer": (),
-    "guidance": (),
+    "guidance": (
+        Spec("state_file", "Keep each sensor's mass and mode here after every step and resume "
+             "from it on start ('': none)"),
+    ),
 }
 NODE_DEFAULTS: dict[str, dict[str, Any]] = {
     "plant": {"mode": "lockstep", "rate": 1.0, "command_timeout": 0.5, "odom_every": 1,
-              "min_clock_subscribers": 0},
+              "min_clock_subscribers": 0, "peer_timeout": 0.0, "wait_log_period": 5.0},
     "observer": {},
-    "guidance": {},
+    "guidance": {"state_file": ""},
 }
 CHOICES: dict[str, tuple[str, ...]] = {"mode": ("lockstep", "realtime")}
+ZERO_ALLOWED = frozenset({"peer_timeout"})
+"""Float settings whose lower bound is allowed itself (0 = off)."""
 ROS_BUILTIN = ("use_sim_time", "start_type_description_service")
 
 
@@ -172,12 +181,35 @@ def resolve(node: str, overrides: Mapping[str, Any]) -> tuple[Scenario, dict[str
     full = unflatten(flat)
     full["rationale"] = rationale
     scenario = scenario_from_dict(full)
+    _check_stamps(scenario)
     return scenario, node_settings
+
+
+_NS_PER_S = 1_000_000_000
+_MAX_STAMP_NS = 2**31 * _NS_PER_S - 1  # builtin_interfaces/Time.sec is int32
+
+
+def _check_stamps(scenario: Scenario) -> None:
+    """The nodes stamp step k with k * dt in integer ns (builtin_interfaces/Time): dt must be
+    at least 1 ns and the last stamp must fit in Time."""
+    t = scenario.time
+    dt_ns = round(t.dt * _NS_PER_S)
+    if dt_ns < 1:
+        raise ParameterError(f"parameter 'time.dt' = {t.dt!r}: allowed at least 1e-09 s "
+                             "(stamps are integer nanoseconds)")
+    if t.steps * dt_ns > _MAX_STAMP_NS:
+        raise ParameterError(f"parameter 'time.t_end' = {t.t_end!r}: allowed at most "
+                             f"{_MAX_STAMP_NS // _NS_PER_S} s (stamps are builtin_interfaces/"
+                             "Time, whose sec is int32)")
 
 
 def _check_setting(node: str, key: str, value: Any) -> Any:
     spec = spec_for(key, node)
     default = NODE_DEFAULTS[node][key]
+    if isinstance(default, str) and key not in CHOICES:
+        if not isinstance(value, str):
+            raise ParameterError(f"parameter '{key}' = {value!r}: allowed a string")
+        return value
     if key in CHOICES:
         if value not in CHOICES[key]:
             raise ParameterError(f"parameter '{key}' = {value!r}: allowed "
@@ -190,9 +222,9 @@ def _check_setting(node: str, key: str, value: Any) -> Any:
     assert spec is not None
     lo = spec.lo if spec.lo is not None else -math.inf
     hi = spec.hi if spec.hi is not None else math.inf
-    lo_ok = value >= lo if isinstance(default, int) else value > lo
+    lo_ok = value >= lo if isinstance(default, int) or key in ZERO_ALLOWED else value > lo
     if not (lo_ok and value <= hi) or not math.isfinite(value):
-        bracket = "[" if isinstance(default, int) else "("
+        bracket = "[" if isinstance(default, int) or key in ZERO_ALLOWED else "("
         raise ParameterError(f"parameter '{key}' = {value!r}: allowed {bracket}{lo:g}, {hi:g}]")
     return type(default)(value)
 

@@ -6,33 +6,49 @@ every parameter with its descriptor so ``ros2 param list/describe`` show the who
 :func:`run` is the ros2/demos main: init, build, spin, KeyboardInterrupt and
 ExternalShutdownException end it quietly, and the node is always destroyed. A configuration
 error ends the process with one line on stderr and exit code 2, never a traceback.
+:class:`RejectionReporter` is how a node drops a bad input message: counted per reason,
+logged (throttled) and published as the node's own status on ``/diagnostics``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
+import os
+import signal
 import sys
-from collections.abc import Callable, Sequence
+import tempfile
+import threading
+from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
 import rclpy
 import yaml
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
     ParameterDescriptor,
     ParameterType,
 )
+from rclpy.clock import Clock, ROSClock
+from rclpy.clock_type import ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.utilities import ok, try_shutdown
 
 from hazard_core.errors import HazardCoreError
 from hazard_core.scenario import Scenario
+from hazard_msgs_py import qos
 from hazard_msgs_py.exceptions import HazardMsgsError
+from hazard_msgs_py.names import Topics
+from hazard_msgs_py.node_status import RejectionCounter
 from hazard_msgs_py.params import ParameterError, node_parameters, resolve, spec_for
+from hazard_msgs_py.validate import Rejection
 
 EXIT_CONFIG = 2
 _BIG = sys.float_info.max
@@ -40,6 +56,13 @@ _BIG = sys.float_info.max
 
 class ConfigError(HazardMsgsError):
     """The node cannot start with its parameters (one line, names the parameter)."""
+
+
+class NodeFailedError(HazardMsgsError):
+    """The node cannot go on (e.g. a peer it waits for stays away): one line, exit code 1."""
+
+
+EXIT_FAILURE = 1
 
 
 def _descriptor(name: str, node_kind: str, value: Any) -> ParameterDescriptor:
@@ -103,18 +126,116 @@ def quiet_sub() -> SubscriptionEventCallbacks:
     return SubscriptionEventCallbacks(use_default_callbacks=False)
 
 
+def sim_now_ns(node: Node) -> int:
+    """The node's sim time (int ns) when it runs on ``/clock`` (use_sim_time), else 0."""
+    clock = node.get_clock()
+    if not (isinstance(clock, ROSClock) and clock.ros_time_is_active):
+        return 0
+    now: int = clock.now().nanoseconds
+    return now
+
+
+class RejectionReporter:
+    """Drops a node's bad input messages: counts them per reason, logs a throttled warning
+    naming the topic and the reason, and publishes the counts on ``/diagnostics``
+    (:func:`hazard_msgs_py.node_status.encode_node_status`, stamped ``stamp_ns()``).
+
+    The status goes out when the counts change: at once for the first change, then at most
+    once per ``period_s`` of wall time (a steady timer, so it also runs before /clock starts
+    and costs nothing while idle); nothing is published while nothing was rejected.
+    """
+
+    def __init__(self, node: Node, name: str, stamp_ns: Callable[[], int],
+                 publisher: Publisher | None = None, period_s: float = 0.5) -> None:
+        self.counter = RejectionCounter(name)
+        self._node = node
+        self._stamp_ns = stamp_ns
+        self._pub = publisher if publisher is not None else node.create_publisher(
+            DiagnosticArray, Topics.DIAGNOSTICS, qos.DIAGNOSTICS, event_callbacks=quiet_pub())
+        self._timer = node.create_timer(period_s, self._flush,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME),
+                                        autostart=False)
+
+    def reject(self, topic: str, rejection: Rejection) -> None:
+        """Count and report one rejected message on ``topic``."""
+        line = self.counter.add(topic, rejection)
+        if line is not None:
+            self._node.get_logger().warning(line)  # type: ignore[no-untyped-call]
+        if self._timer.is_canceled():  # type: ignore[no-untyped-call]
+            self._publish()
+            self._timer.reset()  # type: ignore[no-untyped-call]
+
+    def _publish(self) -> None:
+        self._pub.publish(self.counter.status(max(self._stamp_ns(), 0)))
+
+    def _flush(self) -> None:
+        if self.counter.changed:
+            self._publish()
+        else:
+            self._timer.cancel()  # type: ignore[no-untyped-call]
+
+
 def params_file_problem(path: str) -> str | None:
     """Why a --params-file cannot be used (one line), or None if it reads as a YAML mapping."""
     try:
-        with open(path) as fh:
+        with open(path, encoding="utf-8") as fh:
             data = yaml.safe_load(fh)
     except OSError as exc:
         return exc.strerror or str(exc)
+    except UnicodeDecodeError as exc:
+        return "not UTF-8 text: " + " ".join(str(exc).split())
     except yaml.YAMLError as exc:
         return "invalid YAML: " + " ".join(str(exc).split())
+    except RecursionError:
+        return "invalid YAML: nested too deeply"
     if not isinstance(data, dict):
         return "not a mapping of node name -> ros__parameters"
     return None
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
+
+
+@contextlib.contextmanager
+def _stderr_captured() -> Iterator[Callable[[], str]]:
+    """Send file descriptor 2 (C libraries' stderr too) to a temporary file; yields a function
+    that returns what was written so far."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+
+        def written() -> str:
+            tmp.seek(0)
+            return tmp.read().decode(errors="replace")
+
+        try:
+            yield written
+        finally:
+            sys.stderr.flush()
+            os.dup2(saved, 2)
+            os.close(saved)
+
+
+_interrupted = threading.Event()
+
+
+def _on_sigint(signum: int, frame: object) -> None:
+    """Python's SIGINT handler, remembering that a stop was asked for."""
+    _interrupted.set()
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _sigint_deferred() -> Iterator[None]:
+    """Hold SIGINT back for the block; a SIGINT that came meanwhile is delivered at its end."""
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
 def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
@@ -127,28 +248,48 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
                 print(f"{name}: error: cannot read params file '{path}': {problem}",
                       file=sys.stderr)
                 return EXIT_CONFIG
-    try:
-        rclpy.init(args=list(args) if args is not None else None)
-    except Exception as exc:  # a missing or malformed --params-file fails here
-        print(f"{name}: error: cannot start: {str(exc).splitlines()[0]}", file=sys.stderr)
+    _interrupted.clear()
+    signal.signal(signal.SIGINT, _on_sigint)  # rclpy.init chains its own handler to this one
+    failure: Exception | None = None
+    with _stderr_captured() as rcl_output:  # rcl logs its own "[ERROR] ..." line first
+        try:
+            rclpy.init(args=list(args) if args is not None else None)
+        except Exception as exc:  # a bad -p rule or a malformed --params-file fails here
+            failure = exc
+        said = rcl_output()
+    if failure is not None:
+        print(f"{name}: error: cannot start: {_first_line(failure)}", file=sys.stderr)
         return EXIT_CONFIG
+    sys.stderr.write(said)  # nothing went wrong: pass on whatever rcl said
     node: Node | None = None
     code = 0
     try:
-        node = factory()
-        executor = SingleThreadedExecutor()
+        # A SIGINT inside Executor.__init__ leaves a half-built executor whose __del__ prints
+        # a traceback; build it with SIGINT held back (delivered right after), before the
+        # node logs that it has started.
+        with _sigint_deferred():
+            executor = SingleThreadedExecutor()
+        try:
+            node = factory()
+        except ParameterException as exc:  # rclpy's own checks (use_sim_time:=5, ...)
+            raise ConfigError(_first_line(exc)) from None
         executor.add_node(node)
         executor.spin()
     except ConfigError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         code = EXIT_CONFIG
+    except NodeFailedError as exc:
+        print(f"{name}: error: {exc}", file=sys.stderr)
+        code = EXIT_FAILURE
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        if ok():
+        if ok() and not _interrupted.is_set():
             raise
         # SIGINT shut the context down while the executor was between its checks (an rclpy
-        # race that raises from the wait): that is a clean stop, not a failure.
+        # race that raises from the wait), or its KeyboardInterrupt landed inside rclpy's C++
+        # message conversion and came out as a RuntimeError ("Unable to convert call argument
+        # '0'"): either way a clean stop, not a failure.
     finally:
         if node is not None:
             node.destroy_node()  # type: ignore[no-untyped-call]

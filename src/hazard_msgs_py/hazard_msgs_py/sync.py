@@ -60,6 +60,12 @@ class StampSync(Generic[T]):
         self.last_done = newest
         return ready
 
+    def holds(self, key: str, stamp_ns: int) -> bool:
+        """Whether an item for ``key`` at ``stamp_ns`` is already waiting (a second one would
+        replace it: nodes reject it as a duplicate instead)."""
+        got = self._pending.get(stamp_ns)
+        return got is not None and key in got
+
     @property
     def pending(self) -> int:
         return len(self._pending)

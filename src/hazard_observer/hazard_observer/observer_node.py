@@ -4,6 +4,11 @@ For each stamp t_k it waits for every ``/<sensor>/measurement`` and the true ``/
 (the simulation's ground truth, used only to form the error), brings the estimate to t_k
 (hazard_core.Observer) and publishes ``/observer/estimate``, ``/observer/error`` and
 ``/observer/l2_error`` stamped t_k.
+
+Every input is validated first (:mod:`hazard_msgs_py.validate`); a bad one is dropped, counted
+and reported (the node's status ``observer`` on ``/diagnostics``). A sensor whose processed
+reading was NaN is inoperative for good (the plant never revives it), so a later finite
+reading from it is rejected.
 """
 
 from __future__ import annotations
@@ -17,11 +22,19 @@ from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
 from hazard_core.observer import Observer
-from hazard_msgs_py import codecs, qos
-from hazard_msgs_py.codecs import CodecError, FieldData, Measurement
+from hazard_msgs_py import codecs, qos, validate
+from hazard_msgs_py.codecs import FieldData, Measurement
 from hazard_msgs_py.names import Topics
-from hazard_msgs_py.runtime import configure, quiet_pub, quiet_sub, run
+from hazard_msgs_py.runtime import (
+    RejectionReporter,
+    configure,
+    quiet_pub,
+    quiet_sub,
+    run,
+    sim_now_ns,
+)
 from hazard_msgs_py.sync import StampSync
+from hazard_msgs_py.validate import Rejection
 
 FIELD = "/field"
 
@@ -48,30 +61,32 @@ class ObserverNode(Node):
                                      event_callbacks=quiet_sub())
         self.create_subscription(PointCloud2, Topics.PLANT_FIELD, self._on_field, qos.FIELDS,
                                  event_callbacks=quiet_sub())
-        self.bad_messages = 0
+        self.expected = validate.Expected.from_scenario(scenario, self.mesh.x_nodes,
+                                                        self.mesh.y_nodes)
+        self.dead: set[str] = set()
+        self.reporter = RejectionReporter(self, "observer", lambda: self.sync.last_done or 0)
         self.get_logger().info(f"observer: {self.core.disc.n} states, {len(self.names)} sensor(s)")
 
-    def _bad(self, topic: str, exc: Exception) -> None:
-        self.bad_messages += 1
-        self.get_logger().warn(f"dropped a bad message on {topic}: {exc}",
-                               throttle_duration_sec=5.0)
+    def _accept(self, topic: str, key: str, got: Measurement | FieldData | Rejection) -> None:
+        if not isinstance(got, Rejection) and self.sync.holds(key, got.stamp_ns):
+            got = validate.duplicate(got.stamp_ns)
+        if isinstance(got, Rejection):
+            self.reporter.reject(topic, got)
+            return
+        self._process(self.sync.add(key, got.stamp_ns, got))
 
     def _on_measurement(self, name: str, msg: PointCloud2) -> None:
-        try:
-            m = codecs.decode_measurement(msg)
-            self.mesh.locate(m.x, m.y)
-        except (CodecError, ValueError) as exc:
-            self._bad(Topics.measurement(name), exc)
-            return
-        self._process(self.sync.add(name, m.stamp_ns, m))
+        operative = name not in self.dead
+        got = validate.check_in_window(
+            lambda w: validate.check_measurement(msg, self.expected, name, w, operative),
+            self.sync.last_done, self.dt_ns, lambda: sim_now_ns(self))
+        self._accept(Topics.measurement(name), name, got)
 
     def _on_field(self, msg: PointCloud2) -> None:
-        try:
-            f = codecs.decode_field(msg, self.mesh.full_shape)
-        except CodecError as exc:
-            self._bad(Topics.PLANT_FIELD, exc)
-            return
-        self._process(self.sync.add(FIELD, f.stamp_ns, f))
+        got = validate.check_in_window(
+            lambda w: validate.check_field(msg, self.expected, w, "field"),
+            self.sync.last_done, self.dt_ns, lambda: sim_now_ns(self))
+        self._accept(Topics.PLANT_FIELD, FIELD, got)
 
     def _process(self, ready: list[tuple[int, dict[str, Measurement | FieldData]]]) -> None:
         for stamp, items in ready:
@@ -83,9 +98,11 @@ class ObserverNode(Node):
             values = np.array([m.value for m in meas if isinstance(m, Measurement)])
             try:
                 out = self.core.update(k, positions, values, field.values)
-            except ValueError as exc:
-                self._bad("measurements", exc)
+            except ValueError as exc:  # validated inputs: should not happen
+                self.get_logger().error(f"observer: step {k} failed: {exc}")
                 continue
+            self.dead.update(n for n, m in zip(self.names, meas, strict=True)
+                             if isinstance(m, Measurement) and not m.has_reading)
             self.pub_est.publish(codecs.encode_field(self.mesh.x_nodes, self.mesh.y_nodes,
                                                      out.estimate, stamp))
             assert out.error is not None

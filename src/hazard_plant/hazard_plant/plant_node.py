@@ -10,6 +10,12 @@ Publishes, at every step k (stamp t_k = k dt, sim time): ``/clock``, each sensor
   and equals the in-process hazard_core run.
 * ``realtime``: steps on a wall timer at ``rate`` sim seconds per wall second with the latest
   command of each vehicle; a command older than ``command_timeout`` (sim s) stops it.
+
+Every command is validated first (:mod:`hazard_msgs_py.validate`): finite, in the ``map``
+frame, stamped exactly the current step (the plant is the time source: nothing can be stamped
+after it), one per sensor and step. A bad one is dropped, counted and reported (the node's
+status ``plant`` on ``/diagnostics``). In realtime a command for a step the plant has already
+left is late, not bad: it is ignored without a warning, as before.
 """
 
 from __future__ import annotations
@@ -28,10 +34,17 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
 from hazard_core.plant import Plant
-from hazard_msgs_py import codecs, qos
-from hazard_msgs_py.codecs import CodecError
+from hazard_msgs_py import codecs, qos, validate
 from hazard_msgs_py.names import Topics
-from hazard_msgs_py.runtime import configure, quiet_pub, quiet_sub, run
+from hazard_msgs_py.runtime import (
+    NodeFailedError,
+    RejectionReporter,
+    configure,
+    quiet_pub,
+    quiet_sub,
+    run,
+)
+from hazard_msgs_py.validate import Reasons, Rejection
 
 MAX_CATCH_UP = 10  # realtime: at most this many steps per timer tick
 
@@ -46,6 +59,8 @@ class PlantNode(Node):
         self.command_timeout = float(settings["command_timeout"])
         self.odom_every = int(settings["odom_every"])
         self.min_clock_subscribers = int(settings["min_clock_subscribers"])
+        self.peer_timeout = float(settings["peer_timeout"])
+        self.wait_log_period = float(settings["wait_log_period"])
         self.core = Plant(scenario)
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
@@ -67,7 +82,9 @@ class PlantNode(Node):
                                      lambda msg, i=i: self._on_cmd(i, msg), qos.LOCKSTEP,
                                      event_callbacks=quiet_sub())
             for i, n in enumerate(self.names)]
-        self.bad_messages = 0
+        self.expected = validate.Expected.from_scenario(scenario, self._x_nodes, self._y_nodes)
+        self._cmd_topics = [Topics.cmd_vel(n) for n in self.names]
+        self.reporter = RejectionReporter(self, "plant", lambda: self.core.k * self.dt_ns)
         self.done = False
         self.started = False
         self._gate_since = self.get_clock().now()
@@ -96,6 +113,10 @@ class PlantNode(Node):
             return
         self._gate.cancel()
         self.started = True
+        self._progress = self._logged = time.monotonic()
+        if self.mode == "lockstep":
+            self._watchdog = self.create_timer(min(0.1, self.wait_log_period),
+                                               self._watch_peers)
         self._publish()
         if self.mode == "realtime":
             self._rebase()
@@ -132,16 +153,15 @@ class PlantNode(Node):
 
     # ---------------------------------------------------------------- commands
     def _on_cmd(self, i: int, msg: TwistStamped) -> None:
-        try:
-            cmd = codecs.decode_cmd_vel(msg)
-        except CodecError as exc:
-            self.bad_messages += 1
-            self.get_logger().warn(f"dropped a bad {Topics.cmd_vel(self.names[i])}: {exc}",
-                                   throttle_duration_sec=5.0)
-            return
         now = self.core.k * self.dt_ns
-        if cmd.stamp_ns < now:
-            return  # stale (replayed history or a late command)
+        cmd = validate.check_command(msg, self.expected, self.names[i], validate.window_at(now))
+        if (not isinstance(cmd, Rejection) and self.mode == "lockstep"
+                and cmd.stamp_ns in self._by_stamp[i]):
+            cmd = validate.duplicate(cmd.stamp_ns)
+        if isinstance(cmd, Rejection):
+            if not (cmd.reason == Reasons.STALE and self.mode == "realtime"):
+                self.reporter.reject(self._cmd_topics[i], cmd)
+            return
         latest = self._latest[i]
         if latest is None or cmd.stamp_ns >= latest[0]:
             self._latest[i] = (cmd.stamp_ns, cmd.vx, cmd.vy)
@@ -164,6 +184,34 @@ class PlantNode(Node):
                     del self._by_stamp[i][s]
             self.core.step(cmds)
             self._publish()
+            self._progress = self._logged = time.monotonic()
+
+    def _watch_peers(self) -> None:
+        """Lockstep: while a command for the current step is missing, say which and for how
+        long every ``wait_log_period`` s; give up after ``peer_timeout`` s (if > 0) with one
+        error line and exit code 1. A peer that comes back (a restarted guidance) resumes the
+        run where it stopped."""
+        if self.done:
+            return
+        now = self.core.k * self.dt_ns
+        missing = [self._cmd_topics[i] for i, cmds in enumerate(self._by_stamp)
+                   if now not in cmds]
+        if not missing:
+            return
+        t = time.monotonic()
+        waited = t - self._progress
+        if self.peer_timeout > 0.0 and waited > self.peer_timeout:
+            raise NodeFailedError(
+                f"no command on {', '.join(missing)} for step t = {now / 1e9:g} s for "
+                f"{waited:.1f} s (peer_timeout {self.peer_timeout:g} s): are the guidance and the "
+                "observer it waits for running?")
+        if t - self._logged >= self.wait_log_period:
+            self._logged = t
+            limit = (f"giving up after peer_timeout {self.peer_timeout:g} s"
+                     if self.peer_timeout > 0.0 else "peer_timeout 0: waiting for ever")
+            self.get_logger().warn(
+                f"plant: t = {now / 1e9:g} s: no command for {waited:.1f} s on "
+                f"{', '.join(missing)}; waiting ({limit})")
 
     def _on_timer(self) -> None:
         """Realtime: step as often as the wall clock asks (sim = rate x wall since start),
