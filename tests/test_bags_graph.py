@@ -217,6 +217,11 @@ def _replay(bag: Bag, tmp: Path, domain: int, launcher: Launcher, probe: Probe,
              for n in nodes]
     recs = {t: probe.record(t, cls, WIDE) for t, cls in listen.items()}
     probe.wait_matched(list(listen), procs)  # else the first cycles may pass it by
+    if "guidance" in nodes:  # and the guidance must hear the observer from its first field
+        want = 1 + (Topics.OBSERVER_ERROR in listen)  # the guidance (and the probe)
+        probe.spin_until(lambda: probe.node.count_subscribers(Topics.OBSERVER_ERROR) >= want
+                         and probe.node.count_publishers(Topics.OBSERVER_ERROR) >= 1, 60,
+                         "the guidance's match with the observer", procs)
     names = [s.name for s in scn.sensors]
     played = [Topics.PLANT_FIELD, *[Topics.measurement(n) for n in names]]
     player = _play(launcher, domain, bag.file, ["--topics", *played,

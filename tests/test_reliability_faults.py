@@ -100,9 +100,10 @@ def test_lockstep_guidance_restart_resumes_exactly(tmp_path: Path, domain_id: in
         except (OSError, ValueError, KeyError):
             return -1
 
-    # kill mid-run, once the probe has taken 100 steps: what a killed publisher sent but a
-    # reader had not yet taken can die with it (Fast DDS shares the writer's memory)
-    probe.spin_until(lambda: health.last >= 100 * dt, what="the probe past step 100",
+    # kill mid-run on the guidance's own progress (its state file): the probe may lag, and
+    # what a killed publisher sent but a reader had not yet taken can die with it (Fast DDS
+    # shares the writer's memory), so the probe's record of the first guidance may have gaps
+    probe.spin_until(lambda: saved_step() >= 100, what="the guidance past step 100",
                      procs=[*procs.values(), recorder])
     _kill(procs["guidance"])
     k_saved = saved_step()
@@ -124,7 +125,6 @@ def test_lockstep_guidance_restart_resumes_exactly(tmp_path: Path, domain_id: in
         assert h.mode == core.modes[k][0], f"mode at step {k}"
     after = [k for k in range(k_saved + 1, scn.time.steps + 1) if k * dt not in health.by_stamp]
     assert not after, f"the restarted guidance skipped steps {after[:10]}"
-    assert sum(stamp <= k_saved * dt for stamp in health.by_stamp) >= 101
     # its located events (here the death, after the restart) are the core's to 1e-9
     want = [(e.t, e.mode.value) for e in simulate(scn).events[scn.sensors[0].name]]
     late = [(t, mode) for stamp, h in sorted(health.by_stamp.items()) if stamp > k_saved * dt
@@ -140,7 +140,7 @@ def test_lockstep_guidance_restart_resumes_exactly(tmp_path: Path, domain_id: in
         stamps = {codecs.ns_from_stamp(msg.header.stamp) for _, msg in bag.decoded([topic])}
         first = min(stamps)
         assert stamps == set(range(first, end + 1, dt)), f"{topic}: a gap in the recording"
-        assert first <= 100 * dt < k_saved * dt, f"{topic}: recorded from {first / 1e9} s"
+        assert first < k_saved * dt, f"{topic}: recorded only from {first / 1e9} s"
 
 
 def test_lockstep_plant_gives_up_on_a_missing_peer(tmp_path: Path, domain_id: int,
