@@ -224,8 +224,9 @@ def _replay(bag: Bag, tmp: Path, domain: int, launcher: Launcher, probe: Probe,
                          "the guidance's match with the observer", procs)
     names = [s.name for s in scn.sensors]
     played = [Topics.PLANT_FIELD, *[Topics.measurement(n) for n in names]]
+    waits = ["1", *[f"{Topics.measurement(n)}={len(nodes)}" for n in names]]
     player = _play(launcher, domain, bag.file, ["--topics", *played,
-                                                "--wait-for-subscribers", "1"])
+                                                "--wait-for-subscribers", *waits])
     n = scn.time.steps + 1
     probe.spin_until(lambda: all(len(r.stamps) >= n for r in recs.values()), 90,
                      "the replayed run's outputs", procs, probe.stamp_summary)

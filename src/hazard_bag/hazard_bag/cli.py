@@ -76,6 +76,17 @@ def _report(args: argparse.Namespace) -> int:
     return 0
 
 
+def subscriber_counts(items: Sequence[str]) -> dict[str, int]:
+    """``["1", "/a=2"]`` -> ``{"": 1, "/a": 2}`` ("" = every played topic)."""
+    out: dict[str, int] = {}
+    for item in items:
+        topic, _, n = item.rpartition("=")
+        if not n.isdigit() or (topic and not topic.startswith("/")):
+            raise ValueError(f"'{item}': allowed N or /topic=N with N >= 0")
+        out[topic] = int(n)
+    return out
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="hazard", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -92,8 +103,9 @@ def parser() -> argparse.ArgumentParser:
     play.add_argument("--start-offset", type=float, default=0.0, metavar="S",
                       help="skip the first S seconds of the bag")
     play.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
-    play.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
-                      help="before playing, wait until every played topic has N subscribers")
+    play.add_argument("--wait-for-subscribers", nargs="+", default=[], metavar="N|TOPIC=N",
+                      help="before playing, wait until every played topic has N subscribers "
+                      "(TOPIC=N: that topic N)")
     play.add_argument("--wait-timeout", type=float, default=30.0, metavar="S",
                       help="give up waiting for subscribers after S seconds (exit 1)")
     play.add_argument("--domain-id", type=int, help="ROS domain (default: ROS_DOMAIN_ID)")
@@ -119,6 +131,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not (args.start_offset >= 0 and math.isfinite(args.start_offset)):
             print(f"hazard bag play: error: --start-offset {args.start_offset}: allowed >= 0",
                   file=sys.stderr)
+            return EXIT_USAGE
+        try:
+            args.wait_for_subscribers = subscriber_counts(args.wait_for_subscribers)
+        except ValueError as exc:
+            print(f"hazard bag play: error: --wait-for-subscribers {exc}", file=sys.stderr)
             return EXIT_USAGE
     name = "hazard " + (f"bag {args.verb}" if args.command == "bag" else args.command)
     try:

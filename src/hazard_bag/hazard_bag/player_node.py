@@ -2,7 +2,8 @@
 with recorded timing, as ``ros2 bag play`` does.
 
     hazard bag play PATH [--rate R] [--topics T ...] [--start-offset S] [--loop]
-                         [--wait-for-subscribers N [--wait-timeout S]] [--domain-id D]
+                         [--wait-for-subscribers N|TOPIC=N ... [--wait-timeout S]]
+                         [--domain-id D]
     ros2 run hazard_bag player PATH [same options]
 
 Messages go out serialized, exactly as recorded, each at its log time (relative to the first
@@ -11,7 +12,8 @@ the bag has it (even with ``--topics``), so ``use_sim_time`` nodes follow the ba
 Each topic is offered with its recorded reliability and durability (rosbag2's rule) and
 KEEP_LAST depth = its message count (at most 1000), so a TRANSIENT_LOCAL subscriber that
 joins late still gets what was played. ``--wait-for-subscribers N`` holds the start until
-every played topic has N matched subscriptions (a replay into freshly started nodes).
+every played topic has N matched subscriptions (a replay into freshly started nodes);
+``TOPIC=N`` asks N of one topic.
 At the end the player waits (up to 5 s) for reliable subscribers to acknowledge everything.
 """
 
@@ -85,8 +87,14 @@ def play(args: argparse.Namespace) -> int:
         if bag.damage:
             log.warning(f"player: {bag.file} is damaged ({bag.damage}); playing the "
                         f"{bag.recovered} messages before the damage")
-        if args.wait_for_subscribers > 0 and not _wait_for_subscribers(
-                node, pubs, args.wait_for_subscribers, args.wait_timeout):
+        wanted = {t: args.wait_for_subscribers.get(t, args.wait_for_subscribers.get("", 0))
+                  for t in pubs}
+        unknown = [t for t in args.wait_for_subscribers if t and t not in pubs]
+        if unknown:
+            raise BagError(f"{bag.file}: --wait-for-subscribers {unknown[0]}: not a played "
+                           "topic")
+        if any(wanted.values()) and not _wait_for_subscribers(node, pubs, wanted,
+                                                              args.wait_timeout):
             return 1
         log.info(f"player: {len(plan)} messages on {len(topics)} topics from {bag.file} "
                  f"at rate {args.rate:g}")
@@ -113,19 +121,20 @@ def play(args: argparse.Namespace) -> int:
         try_shutdown()
 
 
-def _wait_for_subscribers(node: Any, pubs: dict[str, Any], n: int, timeout: float) -> bool:
+def _wait_for_subscribers(node: Any, pubs: dict[str, Any], wanted: dict[str, int],
+                          timeout: float) -> bool:
     log = node.get_logger()
     deadline = time.monotonic() + timeout
     next_log = time.monotonic() + 5.0
     while True:
         short = {t: p.get_subscription_count() for t, p in pubs.items()
-                 if p.get_subscription_count() < n}
+                 if p.get_subscription_count() < wanted[t]}
         if not short:
             return True
         now = time.monotonic()
         if now > deadline:
-            log.error(f"player: gave up after {timeout:g} s waiting for {n} subscriber(s) on "
-                      + ", ".join(f"{t} (has {c})" for t, c in short.items()))
+            log.error(f"player: gave up after {timeout:g} s waiting for subscribers on "
+                      + ", ".join(f"{t} (has {c} of {wanted[t]})" for t, c in short.items()))
             return False
         if now > next_log:
             next_log = now + 5.0
