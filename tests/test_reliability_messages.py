@@ -208,6 +208,11 @@ def test_plant_keeps_the_first_of_two_commands_of_a_step(domain_id: int, launche
     probe.spin_until(lambda: 0 in odom.stamps, what="the plant's first odometry", procs=[proc])
     cmd_pubs[names[0]].publish(codecs.encode_cmd_vel(0.2, -0.1, 0))
     cmd_pubs[names[0]].publish(codecs.encode_cmd_vel(-0.3, 0.3, 0))  # the duplicate
+    # only then the other sensor's command, which lets the plant step: sent together, it could
+    # overtake the duplicate (another topic), which would then be stale, not a duplicate
+    probe.spin_until(lambda: _latest_counts(diag.messages).get("plant") == {
+        Reasons.DUPLICATE: 1}, what="the duplicate counted", procs=[proc],
+        status=lambda: f"counted {_latest_counts(diag.messages)}")
     cmd_pubs[names[1]].publish(codecs.encode_cmd_vel(0.0, 0.0, 0))
     dt_ns = codecs.ns_from_seconds(scn.time.dt)
     probe.spin_until(lambda: dt_ns in odom.stamps and _latest_counts(diag.messages).get(

@@ -259,7 +259,7 @@ def markdown_table(node_specs: Mapping[str, Sequence[Spec]] = NODE_SPECS) -> str
         if isinstance(s.lo, int) and isinstance(s.hi, int):
             return f"[{s.lo}, {s.hi}]"
         if s.hi is None or math.isinf(s.hi):
-            return f"({s.lo:g}, inf)"
+            return f"[{s.lo:g}, inf)" if s.pattern in ZERO_ALLOWED else f"({s.lo:g}, inf)"
         return f"({s.lo:g}, {s.hi:g}]"
 
     for node, specs in node_specs.items():
