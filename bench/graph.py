@@ -110,7 +110,14 @@ def _read(path: str) -> bytes | None:
 
 
 class ProcSampler:
-    """Finds the node processes of one ROS domain in /proc and samples them."""
+    """Finds the node processes of one ROS domain in /proc and samples them.
+
+    Subclasses may recognise more processes (:attr:`node_re`, :meth:`_name`) and keep more
+    of each ``/proc/<pid>/status`` sample (:meth:`_record`)."""
+
+    node_re = NODE_RE
+    status_keys: tuple[str, ...] = ("VmHWM", "voluntary_ctxt_switches",
+                                    "nonvoluntary_ctxt_switches")
 
     def __init__(self, domain: int, monitor_pid: int) -> None:
         self.marker = f"ROS_DOMAIN_ID={domain}".encode()
@@ -125,7 +132,7 @@ class ProcSampler:
         if cmd is None:
             return None
         text = cmd.replace(b"\0", b" ").decode(errors="replace")
-        m = NODE_RE.search(text)
+        m = self.node_re.search(text)
         if m is None:
             if "hazard" not in text:  # a fresh fork still shows its parent's cmdline
                 self._ignored.add(pid)
@@ -134,7 +141,14 @@ class ProcSampler:
         if env is None or self.marker not in env.split(b"\0"):
             self._ignored.add(pid)
             return None
+        return self._name(m)
+
+    def _name(self, m: re.Match[str]) -> str:
+        """The process's name in the figures, from its :attr:`node_re` match."""
         return m.group(1)
+
+    def _record(self, trace: ProcTrace, now: float, status: dict[str, int]) -> None:
+        """Keep more of a sample (``status``: the :attr:`status_keys` found, kB or counts)."""
 
     def sample(self) -> None:
         now = time.monotonic()
@@ -152,8 +166,7 @@ class ProcSampler:
                 trace = self.traces[pid] = ProcTrace(name, pid, now)
             self._sample(trace, now)
 
-    @staticmethod
-    def _sample(trace: ProcTrace, now: float) -> None:
+    def _sample(self, trace: ProcTrace, now: float) -> None:
         stat = _read(f"/proc/{trace.pid}/stat")
         status = _read(f"/proc/{trace.pid}/status")
         if stat is None or status is None:
@@ -163,11 +176,12 @@ class ProcSampler:
         found: dict[str, int] = {}
         for line in status.decode(errors="replace").splitlines():
             key, _, value = line.partition(":")
-            if key in ("VmHWM", "voluntary_ctxt_switches", "nonvoluntary_ctxt_switches"):
+            if key in self.status_keys:
                 found[key] = int(value.split()[0])
         trace.hwm_kb = max(trace.hwm_kb, found.get("VmHWM", 0))
         trace.samples.append((now, cpu, found.get("voluntary_ctxt_switches", 0),
                               found.get("nonvoluntary_ctxt_switches", 0)))
+        self._record(trace, now, found)
 
     def started_at(self) -> float | None:
         """When the first node was seen (``hazard run``'s t0 is just before it starts them)."""

@@ -76,7 +76,6 @@ from typing import Any
 import yaml
 
 from graph import (  # bench/graph.py (the script's folder is on sys.path)
-    CLK_TCK,
     BenchError,
     ProcSampler,
     ProcTrace,
@@ -101,46 +100,19 @@ class RssSampler(ProcSampler):
     """bench/graph.py's sampler, which also keeps every ``VmRSS`` sample (kB) and knows the
     recorder (``hazard_bag``'s node) by name."""
 
+    node_re = NODE_RE
+    status_keys = (*ProcSampler.status_keys, "VmRSS")
+
     def __init__(self, domain: int, monitor_pid: int) -> None:
         super().__init__(domain, monitor_pid)
         self.rss: dict[int, list[tuple[float, int]]] = {}
 
-    def _classify(self, pid: int) -> str | None:
-        if pid == self.monitor_pid:
-            return "monitor"
-        cmd = _read(f"/proc/{pid}/cmdline")
-        if cmd is None:
-            return None
-        text = cmd.replace(b"\0", b" ").decode(errors="replace")
-        m = NODE_RE.search(text)
-        if m is None:
-            if "hazard" not in text:  # a fresh fork still shows its parent's cmdline
-                self._ignored.add(pid)
-            return None
-        env = _read(f"/proc/{pid}/environ")
-        if env is None or self.marker not in env.split(b"\0"):
-            self._ignored.add(pid)
-            return None
+    def _name(self, m: re.Match[str]) -> str:
         return "recorder" if m.group(1) == "bag" else m.group(1)
 
-    def _sample(self, trace: ProcTrace, now: float) -> None:  # type: ignore[override]
-        stat = _read(f"/proc/{trace.pid}/stat")
-        status = _read(f"/proc/{trace.pid}/status")
-        if stat is None or status is None:
-            return  # exited
-        fields = stat[stat.rindex(b")") + 2:].split()
-        cpu = (int(fields[11]) + int(fields[12])) / CLK_TCK  # utime + stime, proc(5) 14, 15
-        found: dict[str, int] = {}
-        for line in status.decode(errors="replace").splitlines():
-            key, _, value = line.partition(":")
-            if key in ("VmHWM", "VmRSS", "voluntary_ctxt_switches",
-                       "nonvoluntary_ctxt_switches"):
-                found[key] = int(value.split()[0])
-        trace.hwm_kb = max(trace.hwm_kb, found.get("VmHWM", 0))
-        trace.samples.append((now, cpu, found.get("voluntary_ctxt_switches", 0),
-                              found.get("nonvoluntary_ctxt_switches", 0)))
-        if "VmRSS" in found:
-            self.rss.setdefault(trace.pid, []).append((now, found["VmRSS"]))
+    def _record(self, trace: ProcTrace, now: float, status: dict[str, int]) -> None:
+        if "VmRSS" in status:
+            self.rss.setdefault(trace.pid, []).append((now, status["VmRSS"]))
 
 
 def domain_in_use(domain: int) -> bool:

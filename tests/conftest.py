@@ -41,6 +41,18 @@ def _merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
+def set_key(data: Mapping[str, Any], path: str, value: Any) -> dict[str, Any]:
+    """A deep copy of a scenario dict with the entry at dotted ``path`` set to ``value``
+    (missing sections created), e.g. ``set_key(d, "sensors.s0.vehicle.v_max", -1.0)``."""
+    out = copy.deepcopy(dict(data))
+    node = out
+    parts = path.split(".")
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+    node[parts[-1]] = value
+    return out
+
+
 def build_scenario(overrides: Mapping[str, Any] | None = None) -> Any:
     """The base scenario with ``overrides`` merged in section by section (nested mappings are
     merged recursively; ``sensors``, when given, replaces the base sensors entirely)."""

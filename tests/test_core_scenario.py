@@ -3,7 +3,6 @@ ScenarioError (a ValueError) naming the dotted key; round trips of valid scenari
 
 from __future__ import annotations
 
-import copy
 import re
 import subprocess
 import sys
@@ -16,22 +15,13 @@ import pytest
 import yaml
 from numpy.testing import assert_allclose
 
+from conftest import set_key
 from hazard_core.errors import HazardCoreError, ScenarioError
 from hazard_core.scenario import flatten, load_scenario, scenario_from_dict, unflatten
 
 CORE_SRC = Path(__file__).resolve().parents[1] / "src" / "hazard_core"
 
 ROBIN_TOP_RIGHT = {"top": {"type": "robin"}, "right": {"type": "robin"}}
-
-
-def _with(data: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
-    out = copy.deepcopy(data)
-    node = out
-    parts = path.split(".")
-    for p in parts[:-1]:
-        node = node.setdefault(p, {})
-    node[parts[-1]] = value
-    return out
 
 
 def _paper() -> dict[str, Any]:
@@ -81,11 +71,11 @@ INVALID = [
 @pytest.mark.parametrize(("path", "value", "key"), INVALID,
                          ids=[f"{p}={v!r}" for p, v, _ in INVALID])
 def test_invalid_value_names_its_key(path: str, value: Any, key: str) -> None:
-    _raises_for(_with(_paper(), path, value), key)
+    _raises_for(set_key(_paper(), path, value), key)
 
 
 def test_m_thresh_above_m_max_with_consistent_eps() -> None:
-    data = _with(_paper(), "guidance", {"m_max": 2.0, "m_thresh": 3.0, "eps": 0.5})
+    data = set_key(_paper(), "guidance", {"m_max": 2.0, "m_thresh": 3.0, "eps": 0.5})
     err = _raises_for(data, "guidance.m_thresh")
     assert "m_max" in err.allowed
 
@@ -94,26 +84,26 @@ def test_eps_bound_is_the_smaller_side_of_the_band() -> None:
     # min(m_thresh, m_max - m_thresh): m_thresh = 1 -> eps < 1; m_thresh = 4 -> eps < 1.
     base = _paper()
     for m_thresh in (1.0, 4.0):
-        _raises_for(_with(base, "guidance", {"m_max": 5.0, "m_thresh": m_thresh, "eps": 1.0}),
+        _raises_for(set_key(base, "guidance", {"m_max": 5.0, "m_thresh": m_thresh, "eps": 1.0}),
                     "guidance.eps")
-        ok = scenario_from_dict(_with(base, "guidance",
-                                      {"m_max": 5.0, "m_thresh": m_thresh, "eps": 0.999}))
+        ok = scenario_from_dict(set_key(base, "guidance",
+                                        {"m_max": 5.0, "m_thresh": m_thresh, "eps": 0.999}))
         assert ok.guidance.eps == 0.999
 
 
 def test_top_sensor_must_be_on_the_top_edge() -> None:
-    data = _with(_paper(), "boundary", ROBIN_TOP_RIGHT)
-    data = _with(data, "sensors", {"t": {"edge": "top", "position": [0.5, 0.9]}})
+    data = set_key(_paper(), "boundary", ROBIN_TOP_RIGHT)
+    data = set_key(data, "sensors", {"t": {"edge": "top", "position": [0.5, 0.9]}})
     _raises_for(data, "sensors.t.position")
-    data = _with(data, "sensors", {"r": {"edge": "right", "position": [0.99, 0.5]}})
+    data = set_key(data, "sensors", {"r": {"edge": "right", "position": [0.99, 0.5]}})
     _raises_for(data, "sensors.r.position")
-    data = _with(data, "sensors", {"t": {"edge": "top", "position": [0.5, 1.0]},
+    data = set_key(data, "sensors", {"t": {"edge": "top", "position": [0.5, 1.0]},
                                    "r": {"edge": "right", "position": [1.0, 0.5]}})
     assert [s.edge for s in scenario_from_dict(data).sensors] == ["top", "right"]
 
 
 def test_edge_sensor_needs_a_robin_edge() -> None:
-    data = _with(_paper(), "sensors", {"t": {"edge": "top", "position": [0.5, 1.0]}})
+    data = set_key(_paper(), "sensors", {"t": {"edge": "top", "position": [0.5, 1.0]}})
     _raises_for(data, "sensors.t.edge")
 
 
@@ -137,11 +127,11 @@ def test_unknown_key_is_rejected_at_every_level(path: str, key: str) -> None:
     value: Any = 1.0
     if path == "boundary.front":
         value = {"type": "dirichlet"}
-    _raises_for(_with(_paper(), path, value), key)
+    _raises_for(set_key(_paper(), path, value), key)
 
 
 def test_dirichlet_side_takes_no_robin_data() -> None:
-    _raises_for(_with(_paper(), "boundary.top.c", 1.0), "boundary.top.c")
+    _raises_for(set_key(_paper(), "boundary.top.c", 1.0), "boundary.top.c")
 
 
 BAD_EXPRESSIONS = [
@@ -169,12 +159,12 @@ BAD_EXPRESSIONS = [
 
 @pytest.mark.parametrize("text", BAD_EXPRESSIONS)
 def test_bad_expression_is_a_scenario_error(text: str) -> None:
-    _raises_for(_with(_paper(), "pde.reaction", text), "pde.reaction")
+    _raises_for(set_key(_paper(), "pde.reaction", text), "pde.reaction")
 
 
 def test_bad_expression_in_time_signal_and_boundary() -> None:
-    _raises_for(_with(_paper(), "pde.source_f", "x + t"), "pde.source_f")
-    data = _with(_paper(), "boundary.top", {"type": "robin", "c": "y"})  # top: c(x) only
+    _raises_for(set_key(_paper(), "pde.source_f", "x + t"), "pde.source_f")
+    data = set_key(_paper(), "boundary.top", {"type": "robin", "c": "y"})  # top: c(x) only
     _raises_for(data, "boundary.top.c")
 
 

@@ -19,7 +19,6 @@ Run: make build; source .venv/bin/activate; source install/setup.bash;
 
 from __future__ import annotations
 
-import copy
 import math
 import re
 from collections.abc import Callable
@@ -32,6 +31,7 @@ import yaml
 from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
+from conftest import set_key
 from graph_helpers import START_LINES, Launcher
 from hazard_core.errors import HazardCoreError, ScenarioError
 from hazard_core.expr import CONSTANTS, FUNCTIONS, VARIABLES
@@ -231,16 +231,6 @@ FAULTS: tuple[Fault, ...] = (
 RESERVED = sorted({*VARIABLES, *CONSTANTS, *FUNCTIONS})
 
 
-def _set(data: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
-    out = copy.deepcopy(data)
-    node = out
-    parts = path.split(".")
-    for part in parts[:-1]:
-        node = node.setdefault(part, {})
-    node[parts[-1]] = value
-    return out
-
-
 @st.composite
 def broken(draw: st.DrawFn, base: st.SearchStrategy[dict[str, Any]] | None = None,
            sensors: bool = True) -> tuple[dict[str, Any], str, Any]:
@@ -261,16 +251,16 @@ def broken(draw: st.DrawFn, base: st.SearchStrategy[dict[str, Any]] | None = Non
         name = draw(st.from_regex(r"[a-z][a-z_]{0,9}", fullmatch=True).filter(
             lambda n: n not in known))
         path = f"{section}.{name}" if section else name
-        return _set(data, path, 1.0), path, 1.0
+        return set_key(data, path, 1.0), path, 1.0
     if kind == "reserved_name":
         path = f"parameters.{draw(st.sampled_from(RESERVED))}"
-        return _set(data, path, 1.0), path, 1.0
+        return set_key(data, path, 1.0), path, 1.0
     faults = [f for f in FAULTS if f.when(data, sensor)
               and (sensors or not f.path.startswith("sensors."))]
     fault = draw(st.sampled_from(faults))
     value = draw(fault.values(data))
     path = fault.path.format(s=sensor)
-    return _set(data, path, value), path, value
+    return set_key(data, path, value), path, value
 
 
 def _assert_one_line_naming(exc: BaseException, key: str) -> None:
@@ -324,7 +314,7 @@ def test_any_values_give_a_scenario_or_a_scenario_error(data: dict[str, Any],
     keys = pick.draw(st.lists(st.sampled_from(sorted(flat)), min_size=1, max_size=3,
                               unique=True))
     for key in keys:
-        data = _set(data, key, pick.draw(JSON))
+        data = set_key(data, key, pick.draw(JSON))
     try:
         scenario_from_dict(data)
     except ScenarioError as exc:

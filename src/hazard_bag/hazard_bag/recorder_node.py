@@ -18,7 +18,6 @@ quiet for ``drain`` s, then finalizes the bag (summary, metadata.yaml) and exits
 
 from __future__ import annotations
 
-import re
 import signal
 import sys
 import time
@@ -41,13 +40,12 @@ from hazard_bag.profiles import profile_dict
 from hazard_bag.reader import message_class
 from hazard_bag.writer import COMPRESSIONS, PROJECT_KEY, BagWriter
 from hazard_msgs_py import qos
-from hazard_msgs_py.names import MsgTypes, Topics
+from hazard_msgs_py.names import Topics
 from hazard_msgs_py.runtime import ConfigError, quiet_sub
 
 EXIT_CONFIG = 2
 SKIPPED = ("/rosout", "/parameter_events")
 READER_DEPTH = 10000
-_SENSOR_TOPIC = re.compile(r"/[A-Za-z][A-Za-z0-9_]*/(cmd_vel|odom|measurement)")
 POLL_S = 0.005
 
 
@@ -62,24 +60,6 @@ PARAMETERS: tuple[tuple[str, Any, str, str], ...] = (
     ("drain", 0.5, "s", "On stop, keep taking messages until none came for this long"),
 )
 """(name, default, units, description) of the recorder's parameters, all read-only."""
-
-
-def contract_topic(name: str) -> tuple[str, QoSProfile] | None:
-    """(type, QoS) of a topic of the hazard contract (hazard_msgs_py), or None."""
-    fixed = {Topics.CLOCK: (MsgTypes.CLOCK, qos.CLOCK),
-             Topics.PLANT_FIELD: (MsgTypes.FIELD, qos.FIELDS),
-             Topics.OBSERVER_ESTIMATE: (MsgTypes.FIELD, qos.FIELDS),
-             Topics.OBSERVER_ERROR: (MsgTypes.FIELD, qos.FIELDS),
-             Topics.OBSERVER_L2_ERROR: (MsgTypes.L2_ERROR, qos.STREAM),
-             Topics.DIAGNOSTICS: (MsgTypes.DIAGNOSTICS, qos.DIAGNOSTICS)}
-    if name in fixed:
-        return fixed[name]
-    m = _SENSOR_TOPIC.fullmatch(name)
-    if m is None:
-        return None
-    kinds = {"cmd_vel": MsgTypes.CMD_VEL, "odom": MsgTypes.ODOM,
-             "measurement": MsgTypes.MEASUREMENT}
-    return kinds[m.group(1)], qos.LOCKSTEP
 
 
 def parameter_table() -> str:
@@ -153,9 +133,8 @@ class RecorderNode(Node):
         type and QoS, before their publishers are discovered: the recorder is then in place
         before the run starts, whatever the discovery order."""
         for name in self.wanted:
-            known = contract_topic(name)
-            if known is not None and name not in self.subscribed:
-                type_name, profile = known
+            type_name, profile = Topics.type_of(name), qos.for_topic(name)
+            if type_name and profile and name not in self.subscribed:
                 self._subscribe(name, type_name, [], profile)
 
     def _discover(self) -> None:

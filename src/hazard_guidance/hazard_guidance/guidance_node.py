@@ -53,7 +53,6 @@ from hazard_msgs_py.runtime import (
     sim_now_ns,
 )
 from hazard_msgs_py.sync import StampSync
-from hazard_msgs_py.validate import Rejection
 
 ERROR = "/error"
 
@@ -115,6 +114,8 @@ class GuidanceNode(Node):
         self.meters = dict(zip(self.names, self.core.meters, strict=True))
         self.reporter = RejectionReporter(self, "guidance", lambda: self.sync.last_done or 0,
                                           publisher=self.pub_diag)
+        self.intake = validate.SyncIntake(self.sync, self.dt_ns, lambda: sim_now_ns(self),
+                                          self.reporter.reject)
         self.state = StateFile(settings["state_file"], scenario) if settings["state_file"] \
             else None
         self.catching_up = False
@@ -143,28 +144,20 @@ class GuidanceNode(Node):
         return (f"resumed from {self.state.path} after t = {self.core.k * self.dt_ns / 1e9:g}"
                 f" s: {masses}")
 
-    def _accept(self, topic: str, key: str, got: Measurement | FieldData | Rejection) -> None:
-        if not isinstance(got, Rejection) and self.sync.holds(key, got.stamp_ns):
-            got = validate.duplicate(got.stamp_ns)
-        if isinstance(got, Rejection):
-            self.reporter.reject(topic, got)
-            return
-        if key != ERROR and got.stamp_ns > self.newest_reading:
-            self.newest_reading = got.stamp_ns
-        self._process(self.sync.add(key, got.stamp_ns, got))
-
     def _on_measurement(self, name: str, msg: PointCloud2) -> None:
         operative = self.meters[name].alive
-        got = validate.check_in_window(
-            lambda w: validate.check_measurement(msg, self.expected, name, w, operative),
-            self.sync.last_done, self.dt_ns, lambda: sim_now_ns(self))
-        self._accept(Topics.measurement(name), name, got)
+        got = self.intake.offer(Topics.measurement(name), name,
+                                lambda w: validate.check_measurement(msg, self.expected, name, w,
+                                                                     operative))
+        if got is not None:
+            self.newest_reading = max(self.newest_reading, got.stamp_ns)
+            self._process(self.sync.add(name, got.stamp_ns, got))
 
     def _on_error(self, msg: PointCloud2) -> None:
-        got = validate.check_in_window(
-            lambda w: validate.check_field(msg, self.expected, w, "error field"),
-            self.sync.last_done, self.dt_ns, lambda: sim_now_ns(self))
-        self._accept(Topics.OBSERVER_ERROR, ERROR, got)
+        got = self.intake.offer(Topics.OBSERVER_ERROR, ERROR, lambda w: validate.check_field(
+            msg, self.expected, w, "error field"))
+        if got is not None:
+            self._process(self.sync.add(ERROR, got.stamp_ns, got))
 
     def _process(self, ready: list[tuple[int, dict[str, Measurement | FieldData]]]) -> None:
         for stamp, items in ready:

@@ -80,17 +80,27 @@ class Topics:
         return f"/{validate_sensor_name(sensor)}/measurement"
 
     @staticmethod
+    def sensor_of(name: str) -> tuple[str, str] | None:
+        """``"/<sensor>/<kind>"`` -> (sensor, kind) for kind cmd_vel, odom or measurement."""
+        m = _SENSOR_TOPIC_RE.fullmatch(name)
+        return (m.group(1), m.group(2)) if m else None
+
+    @staticmethod
+    def type_of(name: str) -> str | None:
+        """The type (``pkg/msg/Type``) of a topic of the contract, None for any other."""
+        if name in _FIXED_TYPES:
+            return _FIXED_TYPES[name]
+        per_sensor = Topics.sensor_of(name)
+        return _SENSOR_TYPES[per_sensor[1]] if per_sensor else None
+
+    @staticmethod
     def graph(sensors: Sequence[str]) -> dict[str, str]:
         """Every topic of the graph with these sensors -> its type (``pkg/msg/Type``): what a
         recorder of a whole run subscribes to."""
-        out = {Topics.CLOCK: MsgTypes.CLOCK, Topics.PLANT_FIELD: MsgTypes.FIELD,
-               Topics.OBSERVER_ESTIMATE: MsgTypes.FIELD, Topics.OBSERVER_ERROR: MsgTypes.FIELD,
-               Topics.OBSERVER_L2_ERROR: MsgTypes.L2_ERROR,
-               Topics.DIAGNOSTICS: MsgTypes.DIAGNOSTICS}
+        out = dict(_FIXED_TYPES)
         for s in sensors:
-            out[Topics.measurement(s)] = MsgTypes.MEASUREMENT
-            out[Topics.odom(s)] = MsgTypes.ODOM
-            out[Topics.cmd_vel(s)] = MsgTypes.CMD_VEL
+            for kind in (Topics.measurement(s), Topics.odom(s), Topics.cmd_vel(s)):
+                out[kind] = _SENSOR_TYPES[kind.rsplit("/", 1)[1]]
         return out
 
 
@@ -118,3 +128,13 @@ class Modes:
     INOPERATIVE: Final = "inoperative"
     """m >= m_max: the sensor stops and gives no more readings."""
     ALL: Final = (SENSITIVE, NEUTRAL, AVERSE, INOPERATIVE)
+
+
+_FIXED_TYPES: Final = {
+    Topics.CLOCK: MsgTypes.CLOCK, Topics.PLANT_FIELD: MsgTypes.FIELD,
+    Topics.OBSERVER_ESTIMATE: MsgTypes.FIELD, Topics.OBSERVER_ERROR: MsgTypes.FIELD,
+    Topics.OBSERVER_L2_ERROR: MsgTypes.L2_ERROR, Topics.DIAGNOSTICS: MsgTypes.DIAGNOSTICS,
+}
+_SENSOR_TYPES: Final = {"measurement": MsgTypes.MEASUREMENT, "odom": MsgTypes.ODOM,
+                        "cmd_vel": MsgTypes.CMD_VEL}
+_SENSOR_TOPIC_RE: Final = re.compile(r"/([A-Za-z][A-Za-z0-9_]*)/(cmd_vel|odom|measurement)")

@@ -18,7 +18,9 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 
-__all__ = ["CLOCK", "DIAGNOSTICS", "FIELDS", "LOCKSTEP", "STREAM"]
+from hazard_msgs_py.names import Topics
+
+__all__ = ["CLOCK", "DIAGNOSTICS", "FIELDS", "LOCKSTEP", "STREAM", "for_topic"]
 
 
 def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:
@@ -68,3 +70,15 @@ serves the usual VOLATILE subscribers of these topics.
 
 DIAGNOSTICS: Final[QoSProfile] = STREAM
 """``/diagnostics``: the :data:`STREAM` profile."""
+
+
+def for_topic(name: str) -> QoSProfile | None:
+    """The profile of a topic of the contract (the one its publisher offers), None for any
+    other: :data:`CLOCK`, :data:`FIELDS` for the three fields, :data:`STREAM` for the L2
+    norms and diagnostics, :data:`LOCKSTEP` for each sensor's measurement, odom and cmd_vel."""
+    fixed = {Topics.CLOCK: CLOCK, Topics.PLANT_FIELD: FIELDS, Topics.OBSERVER_ESTIMATE: FIELDS,
+             Topics.OBSERVER_ERROR: FIELDS, Topics.OBSERVER_L2_ERROR: STREAM,
+             Topics.DIAGNOSTICS: DIAGNOSTICS}
+    if name in fixed:
+        return fixed[name]
+    return LOCKSTEP if Topics.sensor_of(name) else None

@@ -12,8 +12,9 @@ Checks run in this order, so a message is counted under its first problem: it de
 (malformed, size, non_finite), its frame, its content (geometry, non_finite values,
 outside_domain, dead_sensor), then its stamp (off_grid, stale, future). The stamp comes last
 because whether a stamp is stale depends on when the message arrives; a message with bad
-content is counted as bad content whenever it arrives. The nodes add duplicate: a second
-message for a topic and stamp they still hold is rejected, so the first one stands.
+content is counted as bad content whenever it arrives. :class:`SyncIntake`, the gate in front
+of a node's stamp sync, adds duplicate: a second message for a topic and stamp the node still
+holds is rejected, so the first one stands.
 
 Stamp window (:func:`window_after`): an observer or guidance input is stale at or before the
 last stamp the node has processed, and in the future more than :data:`MAX_STEPS_AHEAD` steps
@@ -32,7 +33,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Final, TypeVar
+from typing import Final, Generic, Protocol, TypeVar
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped
@@ -42,12 +43,14 @@ from hazard_core.scenario import Scenario
 from hazard_msgs_py import codecs
 from hazard_msgs_py.codecs import CodecError, Command, FieldData, FloatArray, Measurement
 from hazard_msgs_py.names import Frames
+from hazard_msgs_py.sync import StampSync
 
 __all__ = [
     "MAX_STEPS_AHEAD",
     "Expected",
     "Reasons",
     "Rejection",
+    "SyncIntake",
     "Window",
     "check_command",
     "check_field",
@@ -381,3 +384,36 @@ def check_in_window(check: Callable[[Window], T | Rejection], last_done_ns: int 
         if now > 0:
             got = check(window_after(last_done_ns, dt_ns, now))
     return got
+
+
+class _Stamped(Protocol):
+    stamp_ns: int
+
+
+S = TypeVar("S", bound=_Stamped)
+
+
+class SyncIntake(Generic[S]):
+    """The gate in front of an observer's or guidance's :class:`~hazard_msgs_py.sync.StampSync`:
+    each message is checked in the stamp window of the sync's last completed stamp
+    (:func:`check_in_window`), a second message for a (key, stamp) still held is a
+    :func:`duplicate`, and a rejection goes to ``reject(topic, rejection)`` (the node's
+    reporter) instead of the sync."""
+
+    def __init__(self, sync: StampSync[S], dt_ns: int, now_ns: Callable[[], int],
+                 reject: Callable[[str, Rejection], None]) -> None:
+        self.sync = sync
+        self.dt_ns = dt_ns
+        self.now_ns = now_ns
+        self.reject = reject
+
+    def offer(self, topic: str, key: str,
+              check: Callable[[Window], S | Rejection]) -> S | None:
+        """The accepted value (not yet filed: ``sync.add`` it), or None if it was rejected."""
+        got = check_in_window(check, self.sync.last_done, self.dt_ns, self.now_ns)
+        if not isinstance(got, Rejection) and self.sync.holds(key, got.stamp_ns):
+            got = duplicate(got.stamp_ns)
+        if isinstance(got, Rejection):
+            self.reject(topic, got)
+            return None
+        return got

@@ -34,7 +34,6 @@ from hazard_msgs_py.runtime import (
     sim_now_ns,
 )
 from hazard_msgs_py.sync import StampSync
-from hazard_msgs_py.validate import Rejection
 
 FIELD = "/field"
 
@@ -65,28 +64,23 @@ class ObserverNode(Node):
                                                         self.mesh.y_nodes)
         self.dead: set[str] = set()
         self.reporter = RejectionReporter(self, "observer", lambda: self.sync.last_done or 0)
+        self.intake = validate.SyncIntake(self.sync, self.dt_ns, lambda: sim_now_ns(self),
+                                          self.reporter.reject)
         self.get_logger().info(f"observer: {self.core.disc.n} states, {len(self.names)} sensor(s)")
-
-    def _accept(self, topic: str, key: str, got: Measurement | FieldData | Rejection) -> None:
-        if not isinstance(got, Rejection) and self.sync.holds(key, got.stamp_ns):
-            got = validate.duplicate(got.stamp_ns)
-        if isinstance(got, Rejection):
-            self.reporter.reject(topic, got)
-            return
-        self._process(self.sync.add(key, got.stamp_ns, got))
 
     def _on_measurement(self, name: str, msg: PointCloud2) -> None:
         operative = name not in self.dead
-        got = validate.check_in_window(
-            lambda w: validate.check_measurement(msg, self.expected, name, w, operative),
-            self.sync.last_done, self.dt_ns, lambda: sim_now_ns(self))
-        self._accept(Topics.measurement(name), name, got)
+        got = self.intake.offer(Topics.measurement(name), name,
+                                lambda w: validate.check_measurement(msg, self.expected, name, w,
+                                                                     operative))
+        if got is not None:
+            self._process(self.sync.add(name, got.stamp_ns, got))
 
     def _on_field(self, msg: PointCloud2) -> None:
-        got = validate.check_in_window(
-            lambda w: validate.check_field(msg, self.expected, w, "field"),
-            self.sync.last_done, self.dt_ns, lambda: sim_now_ns(self))
-        self._accept(Topics.PLANT_FIELD, FIELD, got)
+        got = self.intake.offer(Topics.PLANT_FIELD, FIELD, lambda w: validate.check_field(
+            msg, self.expected, w, "field"))
+        if got is not None:
+            self._process(self.sync.add(FIELD, got.stamp_ns, got))
 
     def _process(self, ready: list[tuple[int, dict[str, Measurement | FieldData]]]) -> None:
         for stamp, items in ready:
