@@ -28,7 +28,11 @@ from hazard_core.expr import CONSTANTS, FUNCTIONS, VARIABLES, Expr, ExpressionEr
 Side = Literal["left", "right", "bottom", "top"]
 SIDES: tuple[Side, ...] = ("left", "right", "bottom", "top")
 SCHEMES = ("backward_euler", "bdf2", "crank_nicolson")
-POLICIES = ("binary", "ternary")
+POLICIES = ("binary", "ternary", "static", "lawnmower")
+INFORMATION = ("error", "variance", "gain", "weighted")
+AVERSE = ("information", "hazard")
+OBSERVER_KINDS = ("luenberger", "kalman")
+STABILIZATIONS = ("none", "supg")
 NEUTRAL_LAWS = ("level_set", "slow")
 DIRECTION_LAWS = ("sign", "unit")
 GRADIENTS = ("element", "smoothed")
@@ -54,6 +58,7 @@ class MeshSpec:
     nx: int = 21
     ny: int = 21
     quadrature: int = 4
+    stabilization: str = "none"
 
 
 @dataclass(frozen=True)
@@ -89,11 +94,13 @@ class PdeSpec:
 
 @dataclass(frozen=True)
 class TimeSpec:
-    """Simulated interval [0, t_end] (s), step dt (s) and the implicit scheme."""
+    """Simulated interval [0, t_end] (s), step dt (s), the implicit scheme, and the seed of
+    every random draw of a run (sensor noise)."""
 
     t_end: float = 10.0
     dt: float = 0.01
     scheme: str = "bdf2"
+    seed: int = 0
 
     @property
     def steps(self) -> int:
@@ -113,6 +120,10 @@ class ObserverSpec:
     kappa_right: float = 63.0
     initial: Expr = field(default_factory=lambda: parse(0.0, ()))
     model_source: bool = False
+    kind: str = "luenberger"
+    process_noise: float = 1.0
+    process_correlation: float = 0.1
+    initial_variance: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -131,6 +142,9 @@ class GuidanceSpec:
     direction: str = "sign"
     gradient: str = "element"
     mass_coupling: str = "individual"
+    information: str = "error"
+    averse: str = "information"
+    lawnmower_spacing: float = 0.2
 
 
 @dataclass(frozen=True)
@@ -158,6 +172,7 @@ class SensorSpec:
     model: str
     sigma: float
     guidance: GuidanceSpec
+    noise: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -368,6 +383,10 @@ def _guidance(sec: _Section, base: GuidanceSpec) -> GuidanceSpec:
         direction=sec.choice("direction", base.direction, DIRECTION_LAWS),
         gradient=sec.choice("gradient", base.gradient, GRADIENTS),
         mass_coupling=sec.choice("mass_coupling", base.mass_coupling, COUPLINGS),
+        information=sec.choice("information", base.information, INFORMATION),
+        averse=sec.choice("averse", base.averse, AVERSE),
+        lawnmower_spacing=sec.number("lawnmower_spacing", base.lawnmower_spacing, lo=0.0,
+                                     lo_open=True),
     )
     if g.m_thresh > g.m_max:
         raise ScenarioError(sec.key("m_thresh"), g.m_thresh, f"(0, m_max = {g.m_max}] (Def. 3)")
@@ -405,9 +424,10 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
                  d.number("ly", 1.0, lo=0.0, lo_open=True))
     root.out["domain"] = d.out
 
-    m = _Section(root.raw("mesh", {}), "mesh", ("nx", "ny", "quadrature"))
+    m = _Section(root.raw("mesh", {}), "mesh", ("nx", "ny", "quadrature", "stabilization"))
     mesh = MeshSpec(m.integer("nx", 21, lo=2, hi=2000), m.integer("ny", 21, lo=2, hi=2000),
-                    m.integer("quadrature", 4, lo=1, hi=10))
+                    m.integer("quadrature", 4, lo=1, hi=10),
+                    m.choice("stabilization", "none", STABILIZATIONS))
     root.out["mesh"] = m.out
 
     p = _Section(root.raw("pde", {}), "pde", (
@@ -427,13 +447,14 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     )
     root.out["pde"] = p.out
 
-    t = _Section(root.raw("time", {}), "time", ("t_end", "dt", "scheme"))
+    t = _Section(root.raw("time", {}), "time", ("t_end", "dt", "scheme", "seed"))
     t_end = t.number("t_end", 10.0, lo=0.0, lo_open=True)
     dt = t.number("dt", 0.01, lo=0.0, hi=t_end, lo_open=True)
     if not math.isfinite(t_end / dt):
         raise ScenarioError("time.dt", dt, f"a step that divides t_end = {t_end!r} into a "
                                            "finite number of steps")
-    time = TimeSpec(t_end, dt, t.choice("scheme", "bdf2", SCHEMES))
+    time = TimeSpec(t_end, dt, t.choice("scheme", "bdf2", SCHEMES),
+                    t.integer("seed", 0, lo=0, hi=2**32 - 1))
     root.out["time"] = t.out
 
     for key in ("diffusion_x", "diffusion_y"):
@@ -468,7 +489,8 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
     root.out["boundary"] = b.out
 
     o = _Section(root.raw("observer", {}), "observer",
-                 ("kappa_interior", "kappa_top", "kappa_right", "initial", "model_source"))
+                 ("kappa_interior", "kappa_top", "kappa_right", "initial", "model_source", "kind",
+                  "process_noise", "process_correlation", "initial_variance"))
     o.constants = params
     observer = ObserverSpec(
         kappa_interior=o.number("kappa_interior", 63.0, lo=0.0, lo_open=True),
@@ -476,6 +498,10 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         kappa_right=o.number("kappa_right", 63.0, lo=0.0, lo_open=True),
         initial=o.expr("initial", 0.0, xy),
         model_source=o.flag("model_source", False),
+        kind=o.choice("kind", "luenberger", OBSERVER_KINDS),
+        process_noise=o.number("process_noise", 1.0, lo=0.0),
+        process_correlation=o.number("process_correlation", 0.1, lo=0.0, lo_open=True),
+        initial_variance=o.number("initial_variance", 1.0, lo=0.0),
     )
     _check_field("observer.initial", observer.initial, dom)
     root.out["observer"] = o.out
@@ -494,7 +520,8 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         path = f"sensors.{sname}"
         if not isinstance(sname, str) or not _NAME.match(sname):
             raise ScenarioError(path, sname, "a name matching [A-Za-z][A-Za-z0-9_]*")
-        ss = _Section(sdata, path, ("edge", "position", "vehicle", "model", "sigma", "guidance"))
+        ss = _Section(sdata, path, ("edge", "position", "vehicle", "model", "sigma", "noise",
+                                    "guidance"))
         edge = ss.choice("edge", "interior", EDGES)
         pos = ss.raw("position", [0.5 * dom.lx, 0.5 * dom.ly])
         if (not isinstance(pos, list | tuple) or len(pos) != 2
@@ -527,12 +554,17 @@ def scenario_from_dict(data: Mapping[str, Any]) -> Scenario:
         if model == "gaussian" and edge != "interior":
             raise ScenarioError(f"{path}.model", model, "dirac for a boundary sensor")
         sigma = ss.number("sigma", 0.02, lo=0.0, lo_open=True)
+        noise = ss.number("noise", 0.0, lo=0.0)
         sg = _Section(ss.raw("guidance", {}), f"{path}.guidance", g_keys)
         sguid = _guidance(sg, guidance)
         ss.out["guidance"] = {k: v for k, v in sg.out.items() if k in sg.data}
         if not ss.out["guidance"]:
             del ss.out["guidance"]
-        sensors.append(SensorSpec(sname, edge, (x, y), vehicle, model, sigma, sguid))
+        if sguid.information != "error" and observer.process_noise == 0.0:
+            raise ScenarioError("observer.process_noise", 0.0,
+                                f"> 0 with {path}.guidance.information = {sguid.information} "
+                                "(with no process noise the variance never grows)")
+        sensors.append(SensorSpec(sname, edge, (x, y), vehicle, model, sigma, sguid, noise))
         sensors_out[sname] = ss.out
     root.out["sensors"] = sensors_out
 

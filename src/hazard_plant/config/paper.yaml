@@ -18,6 +18,7 @@
       nx: 21
       ny: 21
       quadrature: 4
+      stabilization: none
     pde:
       diffusion_x: 0.01*(1 + 0.3*sin(2*pi*x)*(sin(x**3)**3 + sin((lx - x)**3)**3))
       diffusion_y: 0.5*0.01*(1 + 0.3*sin(2*pi*y)*(sin(y**3)**3 + sin((ly - y)**3)**3))
@@ -31,6 +32,7 @@
       t_end: 10.0
       dt: 0.01
       scheme: bdf2
+      seed: 0
     boundary:
       left:
         type: dirichlet
@@ -46,6 +48,10 @@
       kappa_right: 63.0
       initial: 0.0
       model_source: false
+      kind: luenberger
+      process_noise: 1.0
+      process_correlation: 0.1
+      initial_variance: 1.0
     guidance:
       policy: ternary
       m_max: 5.0
@@ -56,6 +62,9 @@
       direction: sign
       gradient: element
       mass_coupling: individual
+      information: error
+      averse: information
+      lawnmower_spacing: 0.2
     sensors:
       sensor_0:
         edge: interior
@@ -69,3 +78,4 @@
           max_accel: 2.0
         model: dirac
         sigma: 0.02
+        noise: 0.0
