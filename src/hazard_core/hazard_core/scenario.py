@@ -31,6 +31,7 @@ SCHEMES = ("backward_euler", "bdf2", "crank_nicolson")
 POLICIES = ("binary", "ternary", "static", "lawnmower")
 INFORMATION = ("error", "variance", "gain", "weighted")
 AVERSE = ("information", "hazard")
+DOSES = ("signed", "positive")
 OBSERVER_KINDS = ("luenberger", "kalman")
 STABILIZATIONS = ("none", "supg")
 NEUTRAL_LAWS = ("level_set", "slow")
@@ -145,6 +146,7 @@ class GuidanceSpec:
     information: str = "error"
     averse: str = "information"
     lawnmower_spacing: float = 0.2
+    dose: str = "signed"
 
 
 @dataclass(frozen=True)
@@ -387,6 +389,7 @@ def _guidance(sec: _Section, base: GuidanceSpec) -> GuidanceSpec:
         averse=sec.choice("averse", base.averse, AVERSE),
         lawnmower_spacing=sec.number("lawnmower_spacing", base.lawnmower_spacing, lo=0.0,
                                      lo_open=True),
+        dose=sec.choice("dose", base.dose, DOSES),
     )
     if g.m_thresh > g.m_max:
         raise ScenarioError(sec.key("m_thresh"), g.m_thresh, f"(0, m_max = {g.m_max}] (Def. 3)")

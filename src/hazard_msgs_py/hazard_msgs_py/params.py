@@ -105,6 +105,8 @@ SCENARIO_SPECS: tuple[Spec, ...] = (
          "concentration (hazard)"),
     Spec("guidance.lawnmower_spacing", "Track spacing of the lawnmower baseline", "m", 0.0,
          math.inf),
+    Spec("guidance.dose", "What a reading adds to the dose: signed (the paper's integral) or "
+         "positive (its positive part; a concentration cannot be negative)"),
     Spec("sensors.*.edge", "interior, top or right"),
     Spec("sensors.*.position", "Start [x, y]", "m"),
     Spec("sensors.*.model", "Sensor model: dirac (eq. 4) or gaussian (eq. 3)"),
