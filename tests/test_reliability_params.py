@@ -124,7 +124,7 @@ def valid_scenarios(draw: st.DrawFn) -> dict[str, Any]:
                 "source_f": draw(st.sampled_from(["exp(-0.4*t)", "1.0", "heaviside(t - 1)"])),
                 "initial": draw(st.sampled_from(["0.0", "sin(pi*x/lx)*sin(pi*y/ly)"]))},
         "boundary": boundary,
-        "time": {"t_end": t_end, "dt": t_end * draw(_fraction(1e-3, 1.0)),
+        "time": {"t_end": t_end, "dt": t_end / draw(st.integers(1, 1000)),  # whole steps
                  "scheme": draw(st.sampled_from(SCHEMES))},
         "observer": {"kappa_interior": draw(st.floats(0.1, 1e3)),
                      "kappa_top": draw(st.floats(0.1, 1e3)),
@@ -507,7 +507,7 @@ def valid_node_start(draw: st.DrawFn, node: str) -> tuple[dict[str, Any], dict[s
     """(a valid scenario for the ``scenario`` parameter's file, overrides of ``node`` on top:
     its settings and a few scenario entries)."""
     data = draw(valid_scenarios())
-    over: dict[str, Any] = {"time.t_end": data["time"]["t_end"] * draw(st.floats(1.0, 2.0)),
+    over: dict[str, Any] = {"time.t_end": data["time"]["t_end"] * draw(st.integers(1, 2)),
                             "guidance.policy": draw(st.sampled_from(POLICIES)),
                             "sensors.extra.vehicle.model": draw(st.sampled_from(VEHICLES))}
     over.update(draw(node_settings(node)))

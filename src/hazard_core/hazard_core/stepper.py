@@ -14,10 +14,17 @@ Schemes (``TimeSpec.scheme``):
 * ``backward_euler``: L-stable, first order.
 * ``crank_nicolson``: A-stable, second order, but not L-stable: a stiff mode (the injection
   makes eigenvalues ~1e4-8e4) is multiplied by about -1 each step and rings.
+
+Every step checks that the new state's squared norm u . u is finite (one BLAS dot product,
+0.3 us at 400 unknowns) and raises :class:`~hazard_core.errors.NonFiniteStateError` naming the
+step at the first NaN, inf or entry beyond ~1e154 (where every L2 norm of it overflows), so a
+scenario whose gains or signals overflow (``kappa_interior: 1e300``) stops with a clear error
+instead of running on with NaN.
 """
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -25,9 +32,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 
 from hazard_core.arraytypes import FloatArray, IntArray
+from hazard_core.errors import NonFiniteStateError
 from hazard_core.galerkin import Stencil
 
 
@@ -122,9 +130,12 @@ class Integrator:
     """
 
     def __init__(self, M: sp.csr_matrix, A: sp.csr_matrix, dt: float, scheme: str,
-                 mass_matvec: Callable[[FloatArray], FloatArray] | None = None) -> None:
+                 mass_matvec: Callable[[FloatArray], FloatArray] | None = None, *,
+                 label: str = "state") -> None:
         """``mass_matvec`` (optional) computes M @ v faster than the sparse product, e.g. by
-        M's Kronecker factors (:meth:`Discretization.mass_matvec`)."""
+        M's Kronecker factors (:meth:`Discretization.mass_matvec`). ``label`` names the state
+        in a :class:`~hazard_core.errors.NonFiniteStateError` ("true field", "estimate")."""
+        self.label = label
         if scheme not in ("bdf2", "backward_euler", "crank_nicolson"):
             raise ValueError(f"scheme {scheme!r}: allowed bdf2, backward_euler, crank_nicolson")
         self.M, self.A, self.dt, self.scheme = M, A, float(dt), scheme
@@ -159,7 +170,10 @@ class Integrator:
         return self._main
 
     def advance(self, g_next: FloatArray, injection: Injection | None = None) -> FloatArray:
-        """One step to t + dt with load ``g_next`` = g(t + dt) and the new-time injection."""
+        """One step to t + dt with load ``g_next`` = g(t + dt) and the new-time injection.
+
+        Raises NonFiniteStateError (the state is left at the last finite step) if the new
+        state has a NaN or inf."""
         inj = injection or Injection.empty()
         dt, Mv = self.dt, self._Mv
         if self.scheme == "crank_nicolson":
@@ -183,6 +197,9 @@ class Integrator:
             r = Mv(self.u) + dt * g_next
             beta = dt
         u_new = self._solve(fac, r, beta, inj)
+        if not math.isfinite(blas.ddot(u_new, u_new)):  # NaN, inf or |u| > 1e154 overflow
+            # (BLAS ddot, 0.3 us at 400 unknowns: no numpy floating-point-error machinery)
+            raise NonFiniteStateError(self.label, self.steps + 1, (self.steps + 1) * dt)
         self._u_prev, self.u = self.u, u_new
         self._g, self._inj = g_next, inj
         self.steps += 1

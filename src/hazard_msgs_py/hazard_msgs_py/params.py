@@ -24,8 +24,17 @@ from typing import Any
 
 import yaml
 
+from hazard_core import footprint
 from hazard_core.errors import HazardCoreError
-from hazard_core.scenario import Scenario, flatten, load_scenario, scenario_from_dict, unflatten
+from hazard_core.scenario import (
+    Entry,
+    Scenario,
+    entries,
+    flatten,
+    load_scenario,
+    scenario_from_dict,
+    unflatten,
+)
 from hazard_msgs_py.exceptions import HazardMsgsError
 
 
@@ -43,84 +52,41 @@ class Spec:
     lo: int | float | None = None
     hi: int | float | None = None
     read_only: bool = True
+    default: Any = None
+    """The default of a scenario entry (node settings: NODE_DEFAULTS)."""
+    range: str = ""
+    """The allowed values as the README states them (node settings: from lo, hi)."""
 
 
-# Scenario entries. The order is the README's.
+def _scenario_spec(pattern: str, e: Entry) -> Spec:
+    """The parameter Spec of a declared scenario entry (hazard_core.scenario.entries)."""
+    lo: int | float | None = None
+    hi: int | float | None = None
+    if e.kind in ("number", "integer"):
+        lo, hi = e.lo, e.hi
+        if e.kind == "number" and lo is not None and hi is None:
+            hi = math.inf
+    return Spec(pattern, e.description, e.units, lo, hi, default=e.default,
+                range=e.range_text())
+
+
 SCENARIO_SPECS: tuple[Spec, ...] = (
-    Spec("scenario", "Base scenario: 'paper' or a scenario YAML path; entries below override it"),
-    Spec("name", "Scenario name (reports)"),
-    Spec("description", "Scenario description"),
-    Spec("parameters.*", "Named constant usable in the scenario's expressions"),
-    Spec("domain.lx", "Domain length in x", "m", 0.0, math.inf),
-    Spec("domain.ly", "Domain length in y", "m", 0.0, math.inf),
-    Spec("mesh.nx", "Bilinear elements in x (20 splines after Dirichlet = 21)", "", 2, 2000),
-    Spec("mesh.ny", "Bilinear elements in y", "", 2, 2000),
-    Spec("mesh.quadrature", "Gauss points per axis per element", "", 1, 10),
-    Spec("mesh.stabilization", "none (the paper's plain Galerkin) or supg (streamline upwind), "
-         "for plant and estimator alike"),
-    Spec("pde.diffusion_x", "Diffusion coefficient in x, expression of (x, y)", "m^2/s"),
-    Spec("pde.diffusion_y", "Diffusion coefficient in y, expression of (x, y)", "m^2/s"),
-    Spec("pde.advection_x", "Coefficient of u_x on the right-hand side, expression of (x, y)",
-         "m/s"),
-    Spec("pde.advection_y", "Coefficient of u_y on the right-hand side, expression of (x, y)",
-         "m/s"),
-    Spec("pde.reaction", "r in the term -r u, expression of (x, y)", "1/s"),
-    Spec("pde.source_b", "Source distribution b(x, y)", "u/s"),
-    Spec("pde.source_f", "Source signal f(t)", ""),
-    Spec("pde.initial", "True initial condition u(0, x, y)", "u"),
-    Spec("boundary.*.type", "Side condition: dirichlet (u = 0) or robin (du/dn = b f + c u)"),
-    Spec("boundary.*.b", "Robin actuator distribution b along the side", "u/m"),
-    Spec("boundary.*.c", "Robin coefficient c along the side", "1/m"),
-    Spec("boundary.*.f", "Robin control signal f(t)", ""),
-    Spec("time.t_end", "Simulated duration", "s", 0.0, math.inf),
-    Spec("time.dt", "Time step", "s", 0.0, math.inf),
-    Spec("time.scheme", "Implicit scheme: bdf2, backward_euler or crank_nicolson"),
-    Spec("time.seed", "Seed of every random draw of a run (sensor noise)", "", 0, 2**32 - 1),
-    Spec("observer.kappa_interior", "Interior kernel gain kappa_I (eq. 6)", "1/s", 0.0, math.inf),
-    Spec("observer.kappa_top", "Top boundary kernel gain kappa_T (eq. 6)", "1/s", 0.0, math.inf),
-    Spec("observer.kappa_right", "Right boundary kernel gain kappa_R (eq. 6)", "1/s", 0.0,
-         math.inf),
-    Spec("observer.initial", "Estimator initial condition u_hat(0, x, y)", "u"),
-    Spec("observer.model_source", "Whether the estimator's model includes the source b f"),
-    Spec("observer.kind", "Estimator: luenberger (eqs. 5-6) or kalman"),
-    Spec("observer.process_noise", "Process-noise variance rate of the covariance model",
-         "u^2/s", 0.0, math.inf),
-    Spec("observer.process_correlation", "Correlation length of the process noise", "m", 0.0,
-         math.inf),
-    Spec("observer.initial_variance", "Prior variance of the initial estimate", "u^2", 0.0,
-         math.inf),
-    Spec("guidance.policy", "binary (Table I), ternary (Table II), or the baselines static and "
-         "lawnmower"),
-    Spec("guidance.m_max", "Maximum mass (Def. 2)", "u s", 0.0, math.inf),
-    Spec("guidance.m_thresh", "Threshold mass (Def. 3)", "u s", 0.0, math.inf),
-    Spec("guidance.eps", "Neutral band half-width (Table II)", "u s", 0.0, math.inf),
-    Spec("guidance.neutral", "Neutral motion: level_set or slow"),
-    Spec("guidance.neutral_speed_factor", "Speed factor of the slow neutral motion", "", 0.0, 1.0),
-    Spec("guidance.direction", "Direction law: sign (per axis) or unit (eq. 11)"),
-    Spec("guidance.gradient", "Error gradient at the sensor: element or smoothed"),
-    Spec("guidance.mass_coupling", "Modes from each sensor's mass or the collective mean"),
-    Spec("guidance.information", "Information measure: error (needs truth), variance, gain or "
-         "weighted"),
-    Spec("guidance.averse", "Averse motion: down the information measure, or down the estimated "
-         "concentration (hazard)"),
-    Spec("guidance.lawnmower_spacing", "Track spacing of the lawnmower baseline", "m", 0.0,
-         math.inf),
-    Spec("guidance.dose", "What a reading adds to the dose: signed (the paper's integral) or "
-         "positive (its positive part; a concentration cannot be negative)"),
-    Spec("sensors.*.edge", "interior, top or right"),
-    Spec("sensors.*.position", "Start [x, y]", "m"),
-    Spec("sensors.*.model", "Sensor model: dirac (eq. 4) or gaussian (eq. 3)"),
-    Spec("sensors.*.sigma", "Gaussian kernel standard deviation", "m", 0.0, math.inf),
-    Spec("sensors.*.noise", "Standard deviation of a reading's Gaussian noise", "u", 0.0,
-         math.inf),
-    Spec("sensors.*.vehicle.model", "kinematic or inertial"),
-    Spec("sensors.*.vehicle.v_max", "Maximum speed per axis", "m/s", 0.0, math.inf),
-    Spec("sensors.*.vehicle.time_constant", "Inertial velocity time constant", "s", 0.0, math.inf),
-    Spec("sensors.*.vehicle.max_accel", "Inertial acceleration bound per axis", "m/s^2", 0.0,
-         math.inf),
-    Spec("sensors.*.guidance.*", "Per-sensor override of a guidance.* entry"),
+    Spec("scenario", "Base scenario: 'paper' or a scenario YAML path; entries below override it",
+         default="paper"),
+    *(_scenario_spec(pattern, e) for pattern, e in entries()),
 )
+"""Scenario entries, read from their one declaration in hazard_core.scenario (the README's
+order)."""
 
+MAX_MEMORY_SPEC = Spec("max_memory", "Refuse to start when this node's estimated memory "
+                       "exceeds this many bytes (0: half of this machine's RAM; hazard run "
+                       "passes its --max-memory)", "B", 0, 2**62, range="[0, 2^62]")
+PEER_CHECK_SPEC = Spec("peer_check", "Publishers of the inputs other than the graph's own "
+                       "nodes (or the bag player): fail (exit 1 naming them; hazard run), warn "
+                       "(an error on /diagnostics and in the log) or off")
+LOOK_AHEAD_SPEC = Spec("max_steps_ahead", "An input stamped more than this many steps after "
+                       "the node's time is rejected as future (hazard run's lockstep: 2)", "",
+                       1, 100000)
 NODE_SPECS: dict[str, tuple[Spec, ...]] = {
     "plant": (
         Spec("mode", "lockstep (step once every sensor's command for the step is in) or "
@@ -136,20 +102,28 @@ NODE_SPECS: dict[str, tuple[Spec, ...]] = {
              "long (0: wait for ever)", "s", 0.0, math.inf),
         Spec("wait_log_period", "Lockstep: while a command is missing, say so this often", "s",
              0.0, math.inf),
+        PEER_CHECK_SPEC,
+        MAX_MEMORY_SPEC,
     ),
-    "observer": (),
+    "observer": (PEER_CHECK_SPEC, LOOK_AHEAD_SPEC, MAX_MEMORY_SPEC),
     "guidance": (
+        PEER_CHECK_SPEC,
+        LOOK_AHEAD_SPEC,
+        MAX_MEMORY_SPEC,
         Spec("state_file", "Keep each sensor's mass and mode here after every step and resume "
              "from it on start ('': none)"),
     ),
 }
 NODE_DEFAULTS: dict[str, dict[str, Any]] = {
     "plant": {"mode": "lockstep", "rate": 1.0, "command_timeout": 0.5, "odom_every": 1,
-              "min_clock_subscribers": 0, "peer_timeout": 0.0, "wait_log_period": 5.0},
-    "observer": {},
-    "guidance": {"state_file": ""},
+              "min_clock_subscribers": 0, "peer_timeout": 0.0, "wait_log_period": 5.0,
+              "peer_check": "warn", "max_memory": 0},
+    "observer": {"peer_check": "warn", "max_steps_ahead": 100, "max_memory": 0},
+    "guidance": {"peer_check": "warn", "max_steps_ahead": 100, "max_memory": 0,
+                 "state_file": ""},
 }
-CHOICES: dict[str, tuple[str, ...]] = {"mode": ("lockstep", "realtime")}
+CHOICES: dict[str, tuple[str, ...]] = {"mode": ("lockstep", "realtime"),
+                                       "peer_check": ("fail", "warn", "off")}
 ZERO_ALLOWED = frozenset({"peer_timeout"})
 """Float settings whose lower bound is allowed itself (0 = off)."""
 ROS_BUILTIN = ("use_sim_time", "start_type_description_service")
@@ -203,6 +177,8 @@ def resolve(node: str, overrides: Mapping[str, Any]) -> tuple[Scenario, dict[str
     full["rationale"] = rationale
     scenario = scenario_from_dict(full)
     _check_stamps(scenario)
+    footprint.check(scenario, footprint.estimate(scenario).node(node),
+                    node_settings["max_memory"] or None, f"the {node} node")
     return scenario, node_settings
 
 
@@ -270,26 +246,41 @@ def params_yaml(scenario: Scenario, nodes: Sequence[str] = ("plant", "observer",
     return yaml.safe_dump({"/**": {"ros__parameters": data}}, sort_keys=False, width=100)
 
 
+def _default_text(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f"`{value}`" if value else "''"
+    return f"{value!r}"
+
+
+def _node_range(s: Spec) -> str:
+    if s.lo is None:
+        return ""
+    if isinstance(s.lo, int) and isinstance(s.hi, int):
+        return f"[{s.lo}, {s.hi}]"
+    if s.hi is None or math.isinf(s.hi):
+        return f"[{s.lo:g}, inf)" if s.pattern in ZERO_ALLOWED else f"({s.lo:g}, inf)"
+    return f"({s.lo:g}, {s.hi:g}]"
+
+
 def markdown_table(node_specs: Mapping[str, Sequence[Spec]] = NODE_SPECS) -> str:
-    """The README's parameter table."""
-    rows = ["| parameter | node | units | range | description |", "|---|---|---|---|---|"]
-
-    def rng(s: Spec) -> str:
-        if s.lo is None:
-            return ""
-        if isinstance(s.lo, int) and isinstance(s.hi, int):
-            return f"[{s.lo}, {s.hi}]"
-        if s.hi is None or math.isinf(s.hi):
-            return f"[{s.lo:g}, inf)" if s.pattern in ZERO_ALLOWED else f"({s.lo:g}, inf)"
-        return f"({s.lo:g}, {s.hi:g}]"
-
+    """The README's parameter table: node settings, then every scenario entry."""
+    rows = ["| parameter | node | units | default | range | description |",
+            "|---|---|---|---|---|---|"]
     for node, specs in node_specs.items():
         for s in specs:
             ro = "" if s.read_only else " (settable at run time)"
-            rows.append(f"| `{s.pattern}` | {node} | {s.units} | {rng(s)} | "
+            rng = s.range or (", ".join(CHOICES[s.pattern]) if s.pattern in CHOICES
+                              else _node_range(s))
+            default = _default_text(NODE_DEFAULTS.get(node, {}).get(s.pattern))
+            rows.append(f"| `{s.pattern}` | {node} | {s.units} | {default} | {rng} | "
                         f"{s.description}{ro} |")
     for s in SCENARIO_SPECS:
-        rows.append(f"| `{s.pattern}` | all | {s.units} | {rng(s)} | {s.description} |")
+        rows.append(f"| `{s.pattern}` | all | {s.units} | {_default_text(s.default)} | "
+                    f"{s.range} | {s.description} |")
     return "\n".join(rows)
 
 

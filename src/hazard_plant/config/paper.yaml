@@ -28,11 +28,6 @@
       source_b: source_amplitude*exp(-((x - source_x)**2 + (y - source_y)**2)/(2*source_width**2))
       source_f: exp(-source_decay*t)
       initial: sin(pi*x)*(2 + sin(2*pi*y))
-    time:
-      t_end: 10.0
-      dt: 0.01
-      scheme: bdf2
-      seed: 0
     boundary:
       left:
         type: dirichlet
@@ -42,6 +37,11 @@
         type: dirichlet
       top:
         type: dirichlet
+    time:
+      t_end: 10.0
+      dt: 0.01
+      scheme: bdf2
+      seed: 0
     observer:
       kappa_interior: 63.0
       kappa_top: 63.0
