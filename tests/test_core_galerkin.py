@@ -137,9 +137,11 @@ def fe_errors(mesh: TensorMesh, full: np.ndarray, m: Manufactured, nq: int = 5
 
 
 def _steady_errors(make_scenario: Callable[..., Any], m: Manufactured, n: int,
-                   boundary: dict[str, Any] | None, force_general: bool) -> tuple[float, float]:
-    scn = make_scenario({"mesh": {"nx": n, "ny": n, "quadrature": 4}, "pde": m.pde(),
-                         "boundary": boundary or {}})
+                   boundary: dict[str, Any] | None, force_general: bool,
+                   stabilization: str = "none") -> tuple[float, float]:
+    scn = make_scenario({"mesh": {"nx": n, "ny": n, "quadrature": 4,
+                                  "stabilization": stabilization},
+                         "pde": m.pde(), "boundary": boundary or {}})
     disc = Discretization(scn, force_general=force_general)
     u = spla.spsolve(disc.A.tocsc(), disc.load(0.0))  # steady state: A u = g
     return fe_errors(disc.mesh, disc.mesh.to_full(u), m)

@@ -13,6 +13,46 @@ Conventions (used everywhere, and by the field messages):
   across element edges, so this rule decides which side's gradient a sensor on an edge sees.
 
 The semi-discrete model is ``M u' = -A u + g(t)`` (:class:`Discretization`).
+
+Stabilization (``mesh.stabilization``)
+--------------------------------------
+``none`` is the paper's plain Galerkin. At the paper's cell Peclet numbers (12-30) it
+oscillates: its true field is negative on 7 % of the nodes at t = 1 s (min -1.22, max 4.78,
+where a diffusion-free characteristics solution peaks at 1.70). ``supg`` is the consistent
+streamline-upwind Petrov-Galerkin method (Brooks & Hughes 1982): every term of the PDE (time
+derivative, advection, reaction, diffusion, source) is tested with phi_i + tau_e b . grad phi_i,
+b = -(ax, ay) the transport velocity (the PDE has + ax u_x + ay u_y on its right-hand side, so
+material moves with -(ax, ay)). What each choice is, and why:
+
+* tau_e = h / (2 |b|) (coth Pe - 1/Pe), Pe = |b| h / (2 D_b) (:func:`supg_tau`), from the
+  coefficients at the element's centre: the standard steady formula, nodally exact in 1D. The
+  time-step form (1/tau^2 = (2/dt)^2 + (2|b|/h)^2 + 9 (4 D/h^2)^2) was not taken: it would make
+  the semi-discrete model M u' = -A u + g depend on dt, and refining dt would turn it back
+  into plain Galerkin (tau -> dt/2 -> 0). At the paper's dt = 0.01 s the two differ by 20 %
+  (tau 3.9e-3 vs 3.1e-3 s): at t = 1 s max u 1.64 vs 1.89, both without negative nodes.
+* h is the streamline length, the chord of the hx x hy element through its centre along b
+  (:func:`streamline_length`); D_b is the diffusion along b, (bx^2 Dx + by^2 Dy) / |b|^2.
+* Diffusion in the residual: inside a bilinear element u_xx = u_yy = 0, and the diffusion is
+  diagonal (no mixed u_xy term), so -div(D grad u) leaves only -(Dx_x u_x + Dy_y u_y), the
+  coefficients' derivatives. That term is kept (derivatives by central differences), so the
+  method stays consistent for variable diffusion.
+* Robin sides and their loads stay Galerkin (SUPG acts on element interiors).
+* SUPG removes the wiggles that unresolved layers spread (the paper's outflow layers are
+  ~D/|b| = 0.002 m thick on a 0.048 m mesh), but it is not a monotone scheme: a resolved
+  Gaussian pulse (sigma = 2.5 h, cell Peclet 10) translated by BDF2 undershoots to -3 % of its
+  peak with SUPG against -1.4 % with plain Galerkin, whose consistent mass is very accurate
+  for resolved transport.
+* M becomes non-symmetric (its SUPG part is skew where tau is constant and the dofs vanish
+  on the boundary, since int b . grad(phi_i phi_j) = 0 there; so its symmetric part is the
+  Galerkin mass up to tau's variation and Robin sides). A and the implicit matrices
+  alpha M + beta A keep their 9-point pattern.
+  The stepper's LU (banded or SuperLU) and its Sherman-Morrison / Woodbury update of the
+  sensor injection assume no symmetry; :meth:`Discretization.mass_matvec` uses M's Kronecker
+  factors only without stabilization.
+* ``gram`` (the Galerkin mass int phi_i phi_j) stays the L2 inner product: every norm and every
+  integral of a field uses it. The observer's output injection k q (y - q . u) stays the
+  Galerkin point functional q on both sides (a designed gain, not a term of the PDE: it
+  vanishes when the estimate is right, so the estimator stays consistent).
 """
 
 from __future__ import annotations
@@ -259,11 +299,25 @@ def _load_1d(nodes: FloatArray, coef: Coefficient, nq: int) -> FloatArray:
 # --------------------------------------------------------------------------- 2D assembly
 
 
-def assemble_2d_general(mesh: TensorMesh, *, diffusion_x: Coefficient, diffusion_y: Coefficient,
-                        advection_x: Coefficient, advection_y: Coefficient,
-                        reaction: Coefficient, nq: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
-    """Mass ``M`` and operator ``A`` (volume terms only) by 2D Gauss quadrature on every
-    element, for coefficients of (x, y) that need not be separable. Returns dof matrices."""
+@dataclass(frozen=True)
+class _ElementQuadrature:
+    """Tensor Gauss quadrature with nq x nq points on every element, elements ``e`` in the
+    order ``ex * ny + ey``: points ``X``, ``Y`` (E, nq, nq) in m; weights ``W`` (1, nq, nq)
+    times hx hy (m^2); the 1D reference shape values ``N`` (2, nq) and slopes ``D`` (2, nq)
+    (per unit reference length: divide by h); ``nodes`` (E, 2, 2), the full-grid node of
+    local basis function (a, b) = N[a](x) N[b](y)."""
+
+    ex: IntArray
+    ey: IntArray
+    X: FloatArray
+    Y: FloatArray
+    W: FloatArray
+    N: FloatArray
+    D: FloatArray
+    nodes: IntArray
+
+
+def _element_quadrature(mesh: TensorMesh, nq: int) -> _ElementQuadrature:
     g, w = gauss_legendre(nq)
     N = np.stack([1.0 - g, g])
     D = np.array([-1.0, 1.0])[:, None] * np.ones_like(g)[None, :]
@@ -272,6 +326,45 @@ def assemble_2d_general(mesh: TensorMesh, *, diffusion_x: Coefficient, diffusion
     X = (ex[:, None, None] + g[None, :, None]) * mesh.hx + 0 * g[None, None, :]
     Y = (ey[:, None, None] + g[None, None, :]) * mesh.hy + 0 * g[None, :, None]
     W = np.outer(w, w)[None] * mesh.hx * mesh.hy
+    c = mesh.ny + 1
+    local = np.array([[0, 1], [c, c + 1]])  # node offset of local (a, b)
+    nodes = (ex * c + ey)[:, None, None] + local[None]  # (E, 2, 2)
+    return _ElementQuadrature(ex, ey, X, Y, W, N, D, nodes)
+
+
+def _dof_matrix_builder(mesh: TensorMesh, q: _ElementQuadrature
+                        ) -> Callable[[FloatArray], sp.csr_matrix]:
+    """Scatter of element matrices [e, a, b, c, d] (E, 2, 2, 2, 2), or (E, 4, 4) with local
+    index 2a + b (row: test function (a, b), column: trial function (c, d)), into a dof
+    matrix; Dirichlet nodes drop out."""
+    n_el = len(q.ex)
+    dof = mesh.node_to_dof.reshape(-1)[q.nodes].reshape(n_el, 4)
+    rows = np.repeat(dof[:, :, None], 4, axis=2)
+    cols = np.repeat(dof[:, None, :], 4, axis=1)
+    keep = (rows >= 0) & (cols >= 0)
+    n = mesh.n_dofs
+
+    def build(loc: FloatArray) -> sp.csr_matrix:
+        vals = loc.reshape(n_el, 4, 4)
+        return sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
+
+    return build
+
+
+def _dof_vector(mesh: TensorMesh, q: _ElementQuadrature, loc: FloatArray) -> FloatArray:
+    """Scatter of element vectors (E, 2, 2) = [e, a, b] into a dof vector."""
+    full = np.zeros((mesh.nx + 1) * (mesh.ny + 1))
+    np.add.at(full, q.nodes.ravel(), loc.ravel())
+    return mesh.from_full(full.reshape(mesh.full_shape))
+
+
+def assemble_2d_general(mesh: TensorMesh, *, diffusion_x: Coefficient, diffusion_y: Coefficient,
+                        advection_x: Coefficient, advection_y: Coefficient,
+                        reaction: Coefficient, nq: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """Mass ``M`` and operator ``A`` (volume terms only) by 2D Gauss quadrature on every
+    element, for coefficients of (x, y) that need not be separable. Returns dof matrices."""
+    q = _element_quadrature(mesh, nq)
+    N, D, X, Y, W = q.N, q.D, q.X, q.Y, q.W
     dx, dy = diffusion_x(X, Y) * W, diffusion_y(X, Y) * W
     ax, ay, rr = advection_x(X, Y) * W, advection_y(X, Y) * W, reaction(X, Y) * W
     one = W * np.ones_like(X)
@@ -283,40 +376,120 @@ def assemble_2d_general(mesh: TensorMesh, *, diffusion_x: Coefficient, diffusion
     adv = (np.einsum("eij,ai,bj,ci,dj->eabcd", ax, N, N, Dx, N)
            + np.einsum("eij,ai,bj,ci,dj->eabcd", ay, N, N, N, Dy))
     react = np.einsum("eij,ai,bj,ci,dj->eabcd", rr, N, N, N, N)
-    c = mesh.ny + 1
-    local = np.array([[0, 1], [c, c + 1]])  # node offset of local (a, b)
-    nodes = (ex * c + ey)[:, None, None] + local[None]  # (E, 2, 2)
-    dof = mesh.node_to_dof.reshape(-1)[nodes].reshape(len(ex), 4)
-    rows = np.repeat(dof[:, :, None], 4, axis=2)
-    cols = np.repeat(dof[:, None, :], 4, axis=1)
-    keep = (rows >= 0) & (cols >= 0)
-    n = mesh.n_dofs
-
-    def build(loc: FloatArray) -> sp.csr_matrix:
-        vals = loc.reshape(len(ex), 4, 4)
-        return sp.csr_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
-
+    build = _dof_matrix_builder(mesh, q)
     M = build(mass)
     A = build(stiff) - build(adv) + build(react)
     return M, A
 
 
+def streamline_length(hx: float, hy: float, bx: FloatArray, by: FloatArray) -> FloatArray:
+    """Length (m) of the chord of an hx x hy rectangle through its centre along the direction
+    of (bx, by): min(hx / |cos theta|, hy / |sin theta|). It equals Tezduyar's element length
+    2 |b| / sum_a |b . grad N_a| for bilinear elements at the centre. hx where b = 0."""
+    speed = np.hypot(bx, by)
+    safe = np.where(speed > 0.0, speed, 1.0)
+    inv = np.maximum(np.abs(bx) / (hx * safe), np.abs(by) / (hy * safe))  # 1 / length
+    out: FloatArray = np.where(speed > 0.0, 1.0 / np.where(inv > 0.0, inv, 1.0), hx)
+    return out
+
+
+def upwind_function(peclet: FloatArray) -> FloatArray:
+    """xi(Pe) = coth(Pe) - 1/Pe for Pe >= 0: the optimal upwind fraction of 1D linear
+    elements (nodally exact for steady constant-coefficient advection-diffusion with a
+    constant source), 0 at Pe = 0 and -> 1 as Pe -> infinity. Below Pe = 0.05, where the
+    closed form cancels, its Taylor series Pe/3 - Pe^3/45 + 2 Pe^5/945 - Pe^7/4725 (truncation
+    < 1e-15 relative there); relative error < 1e-12 everywhere."""
+    pe = np.asarray(peclet, dtype=np.float64)
+    small = pe < 0.05
+    big = np.where(small, 1.0, pe)
+    p2 = pe * pe
+    series = pe * (1.0 / 3.0 - p2 * (1.0 / 45.0 - p2 * (2.0 / 945.0 - p2 / 4725.0)))
+    out: FloatArray = np.where(small, series, 1.0 / np.tanh(big) - 1.0 / big)
+    return out
+
+
+def supg_tau(hx: float, hy: float, bx: FloatArray, by: FloatArray, diffusion_x: FloatArray,
+             diffusion_y: FloatArray) -> FloatArray:
+    """The SUPG parameter (s) of an element from its centre values.
+
+    tau = h / (2 |b|) xi(Pe),  Pe = |b| h / (2 D_b),  with b (m/s) the transport velocity,
+    h = :func:`streamline_length`, D_b = (bx^2 Dx + by^2 Dy) / |b|^2 (m^2/s) the diffusion
+    along the streamline and xi = :func:`upwind_function`. tau -> h / (2 |b|) where advection
+    dominates and -> h^2 / (12 D_b) where diffusion does; 0 where b = 0.
+    """
+    speed = np.hypot(bx, by)
+    moving = speed > 0.0
+    safe = np.where(moving, speed, 1.0)
+    h = streamline_length(hx, hy, bx, by)
+    d_b = np.where(moving, (bx**2 * diffusion_x + by**2 * diffusion_y) / safe**2, 1.0)
+    pe = safe * h / (2.0 * d_b)
+    out: FloatArray = np.where(moving, h / (2.0 * safe) * upwind_function(pe), 0.0)
+    return out
+
+
+@dataclass(frozen=True)
+class SupgTerms:
+    """The streamline-upwind Petrov-Galerkin additions to ``M``, ``A`` and ``F``.
+
+    With b = -(ax, ay) the transport velocity of the PDE (u_t + b . grad u = div(D grad u)
+    - r u + s) and tau_e the element's :func:`supg_tau`, each test function phi_i gains
+    tau_e b . grad phi_i on element e, applied to the whole strong residual
+    R(u) = u_t + (b - div D) . grad u + r u - s, where div D = (d Dx/dx, d Dy/dy): for
+    bilinear u, u_xx = u_yy = 0 inside an element, so the diffusion term leaves only its
+    coefficients' derivatives (the diffusion is diagonal: there is no mixed u_xy term)::
+
+        mass[i, j]     = sum_e int_e tau_e (b . grad phi_i) phi_j
+        operator[i, j] = sum_e int_e tau_e (b . grad phi_i) ((b - div D) . grad phi_j + r phi_j)
+        source[i]      = sum_e int_e tau_e (b . grad phi_i) b_src
+
+    ``tau`` (E,) holds tau_e (s) per element, elements ordered ``ex * ny + ey``.
+    """
+
+    mass: sp.csr_matrix
+    operator: sp.csr_matrix
+    source: FloatArray
+    tau: FloatArray
+
+
+def assemble_supg(mesh: TensorMesh, *, diffusion_x: Coefficient, diffusion_y: Coefficient,
+                  diffusion_x_dx: Coefficient, diffusion_y_dy: Coefficient,
+                  advection_x: Coefficient, advection_y: Coefficient, reaction: Coefficient,
+                  source: Coefficient, nq: int) -> SupgTerms:
+    """:class:`SupgTerms` by nq x nq Gauss quadrature on every element (any coefficients).
+
+    ``diffusion_x_dx`` and ``diffusion_y_dy`` are d Dx/dx and d Dy/dy (m/s); ``advection_*``
+    are the PDE's ax, ay (m/s; b = -(ax, ay)); ``source`` is b_src(x, y) (u/s without f(t)).
+    tau_e comes from the coefficients at the element's centre.
+    """
+    q = _element_quadrature(mesh, nq)
+    X, Y, N, D = q.X, q.Y, q.N, q.D
+    xc = ((q.ex + 0.5) * mesh.hx).astype(np.float64)
+    yc = ((q.ey + 0.5) * mesh.hy).astype(np.float64)
+    tau = supg_tau(mesh.hx, mesh.hy, -advection_x(xc, yc), -advection_y(xc, yc),
+                   diffusion_x(xc, yc), diffusion_y(xc, yc))
+    tw = tau[:, None, None] * q.W  # (E, nq, nq)
+    bx, by = -advection_x(X, Y), -advection_y(X, Y)
+    # reference basis (4 = 2a + b, nq, nq): values and physical gradients
+    phi = np.einsum("ai,bj->abij", N, N).reshape(4, *X.shape[1:])
+    gx = np.einsum("ai,bj->abij", D / mesh.hx, N).reshape(phi.shape)
+    gy = np.einsum("ai,bj->abij", N, D / mesh.hy).reshape(phi.shape)
+    stream = bx[:, None] * gx[None] + by[:, None] * gy[None]  # b . grad phi_a, (E, 4, nq, nq)
+    wx, wy = bx - diffusion_x_dx(X, Y), by - diffusion_y_dy(X, Y)
+    residual = (wx[:, None] * gx[None] + wy[:, None] * gy[None]
+                + reaction(X, Y)[:, None] * phi[None])  # R(phi_c) without u_t, (E, 4, nq, nq)
+    mass = np.einsum("eij,eaij,cij->eac", tw, stream, phi)
+    operator = np.einsum("eij,eaij,ecij->eac", tw, stream, residual)
+    load = np.einsum("eij,eaij,eij->ea", tw, stream, source(X, Y))
+    build = _dof_matrix_builder(mesh, q)
+    return SupgTerms(build(mass), build(operator),
+                     _dof_vector(mesh, q, load.reshape(-1, 2, 2)), tau)
+
+
 def load_2d(mesh: TensorMesh, coef: Coefficient, nq: int) -> FloatArray:
     """Load vector ``int b(x, y) phi_i`` by 2D Gauss quadrature, on the dofs."""
-    g, w = gauss_legendre(nq)
-    N = np.stack([1.0 - g, g])
-    exg, eyg = np.meshgrid(np.arange(mesh.nx), np.arange(mesh.ny), indexing="ij")
-    ex, ey = exg.reshape(-1), eyg.reshape(-1)
-    X = (ex[:, None, None] + g[None, :, None]) * mesh.hx + 0 * g[None, None, :]
-    Y = (ey[:, None, None] + g[None, None, :]) * mesh.hy + 0 * g[None, :, None]
-    W = np.outer(w, w)[None] * mesh.hx * mesh.hy
-    loc = np.einsum("eij,ai,bj->eab", coef(X, Y) * W, N, N)
-    c = mesh.ny + 1
-    local = np.array([[0, 1], [c, c + 1]])
-    nodes = (ex * c + ey)[:, None, None] + local[None]
-    full = np.zeros((mesh.nx + 1) * (mesh.ny + 1))
-    np.add.at(full, nodes.ravel(), loc.ravel())
-    return mesh.from_full(full.reshape(mesh.full_shape))
+    q = _element_quadrature(mesh, nq)
+    loc = np.einsum("eij,ai,bj->eab", coef(q.X, q.Y) * q.W, q.N, q.N)
+    return _dof_vector(mesh, q, loc)
 
 
 # --------------------------------------------------------------------------- the model
@@ -326,6 +499,24 @@ def _coef(e: Expr, lx: float, ly: float) -> Coefficient:
     def f(x: FloatArray, y: FloatArray) -> FloatArray:
         return e(x=x, y=y, lx=lx, ly=ly)
     return f
+
+
+def _derivative(e: Expr, var: str, lx: float, ly: float) -> Coefficient:
+    """d e / d var (var ``x`` or ``y``) by central differences with the step 6e-6 lx (or ly),
+    about the cube root of the machine epsilon: error ~1e-10 relative for smooth coefficients
+    (the expressions have no symbolic derivative). Exactly 0 when ``e`` does not use ``var``."""
+    if var not in e.variables:
+        def zero(x: FloatArray, _y: FloatArray) -> FloatArray:
+            return np.zeros_like(x)
+        return zero
+    step = 6e-6 * (lx if var == "x" else ly)
+    sx, sy = (step, 0.0) if var == "x" else (0.0, step)
+
+    def d(x: FloatArray, y: FloatArray) -> FloatArray:
+        out: FloatArray = (e(x=x + sx, y=y + sy, lx=lx, ly=ly)
+                           - e(x=x - sx, y=y - sy, lx=lx, ly=ly)) / (2.0 * step)
+        return out
+    return d
 
 
 @dataclass(frozen=True)
@@ -340,9 +531,19 @@ class Discretization:
     """The Galerkin model ``M u' = -A u + g(t)`` of a scenario's PDE (eq. (1) / Section VI).
 
     ``M`` is the mass matrix, ``A`` collects diffusion, advection, reaction and Robin terms,
-    ``g(t) = f(t) F + sum_sides f_side(t) F_side``. ``separable`` tells whether the volume
-    terms were assembled as Kronecker products of 1D matrices (coefficients ``diffusion_x(x)``,
-    ``diffusion_y(y)`` and constant advection and reaction) or by 2D quadrature.
+    ``g(t) = f(t) F + sum_sides f_side(t) F_side``. ``separable`` tells whether the Galerkin
+    volume terms were assembled as Kronecker products of 1D matrices (coefficients
+    ``diffusion_x(x)``, ``diffusion_y(y)`` and constant advection and reaction) or by 2D
+    quadrature.
+
+    ``mesh.stabilization`` (``stabilization``): ``none`` is the paper's plain Galerkin.
+    ``supg`` (streamline-upwind Petrov-Galerkin) adds :class:`SupgTerms` to ``M``, ``A`` and
+    ``F``: every term of the PDE is tested with phi_i + tau b . grad phi_i, so the exact
+    solution still satisfies the discrete equations (consistent). ``M`` is then the
+    Petrov-Galerkin mass, not symmetric. ``gram`` is always the Galerkin mass
+    int phi_i phi_j, the L2(Omega) inner product of two fields: the norms use it (without
+    stabilization it is the same object as ``M``). Robin sides' terms and g's Robin loads stay
+    Galerkin (SUPG perturbs element interiors only).
     """
 
     def __init__(self, scenario: Scenario, *, force_general: bool = False) -> None:
@@ -425,17 +626,42 @@ class Discretization:
                 A = A - sp.kron(sp.csr_matrix(np.outer(e, e)), R1)
                 loads.append(BoundaryLoad(np.kron(e, _load_1d(mesh.y_nodes, wb2, nq)[fy]),
                                           spec.f))
-        self.M: sp.csr_matrix = sp.csr_matrix(M)
-        # M = Mx (x) My always (the mass has no coefficient): norms use the small dense factors
+        self.stabilization = msh.stabilization
+        supg: SupgTerms | None = None
+        if self.stabilization == "supg":
+            supg = assemble_supg(
+                mesh, diffusion_x=_coef(pde.diffusion_x, lx, ly),
+                diffusion_y=_coef(pde.diffusion_y, lx, ly),
+                diffusion_x_dx=_derivative(pde.diffusion_x, "x", lx, ly),
+                diffusion_y_dy=_derivative(pde.diffusion_y, "y", lx, ly),
+                advection_x=_coef(pde.advection_x, lx, ly),
+                advection_y=_coef(pde.advection_y, lx, ly),
+                reaction=_coef(pde.reaction, lx, ly), source=_coef(pde.source_b, lx, ly), nq=nq)
+            A = A + supg.operator
+        elif self.stabilization != "none":
+            raise ValueError(f"mesh.stabilization {self.stabilization!r}: allowed none, supg")
+        self.tau: FloatArray | None = None if supg is None else supg.tau
+        """SUPG parameter (s) per element (order ``ex * ny + ey``), None without SUPG."""
+        self.gram: sp.csr_matrix = sp.csr_matrix(M)
+        # gram = Mx (x) My always (no coefficient): norms use the small dense factors
         self._Mx, self._My = Mx.toarray(), My.toarray()
         self._shape = (len(fx), len(fy))
         self._dense_mass = max(self._shape) <= DENSE_MASS_MAX
         self.A: sp.csr_matrix = sp.csr_matrix(A)
-        self.M.sum_duplicates()
+        self.gram.sum_duplicates()
         self.A.sum_duplicates()
-        self.M.eliminate_zeros()
+        self.gram.eliminate_zeros()
         self.A.eliminate_zeros()
+        self.M: sp.csr_matrix = self.gram
+        # M @ v by the Kronecker factors only where M is the Galerkin mass
+        self._kron_mass = self._dense_mass and supg is None
+        if supg is not None:
+            self.M = sp.csr_matrix(self.gram + supg.mass)
+            self.M.sum_duplicates()
+            self.M.eliminate_zeros()
         self.F: FloatArray = load_2d(mesh, _coef(pde.source_b, lx, ly), nq)
+        if supg is not None:
+            self.F = self.F + supg.source
         self.source_f = pde.source_f
         self.boundary_loads = tuple(loads)
         self.u0: FloatArray = mesh.interpolate(pde.initial)
@@ -451,24 +677,25 @@ class Discretization:
         return g
 
     def l2_norm(self, u: FloatArray) -> float:
-        """||u||_L2(Omega) of a dof vector, with the FE mass matrix."""
-        return self.mesh.l2_norm(u, self.M)
+        """||u||_L2(Omega) of a dof vector, with the Galerkin mass ``gram``."""
+        return self.mesh.l2_norm(u, self.gram)
 
     def mass_matvec(self, v: FloatArray) -> FloatArray:
-        """M @ v. On small meshes by M's Kronecker factors, vec(Mx V My): two small dense
-        products cost less than scipy's sparse dispatch; on large ones the sparse product."""
-        if not self._dense_mass:
+        """M @ v (the matrix of u', Petrov-Galerkin under SUPG). On small meshes without
+        stabilization by M's Kronecker factors, vec(Mx V My): two small dense products cost
+        less than scipy's sparse dispatch; otherwise the sparse product."""
+        if not self._kron_mass:
             out: FloatArray = self.M @ v
             return out
         out = (self._Mx @ v.reshape(self._shape) @ self._My).reshape(-1)
         return out
 
     def l2_norms(self, *vectors: FloatArray) -> list[float]:
-        """L2(Omega) norms of several dof vectors at once (u^T M u each)."""
+        """L2(Omega) norms of several dof vectors at once (u^T gram u each)."""
         V = np.stack(vectors)
         if self._dense_mass:
             U = V.reshape(len(vectors), *self._shape)
             sq = np.einsum("kab,kab->k", U, self._Mx @ U @ self._My)
         else:
-            sq = np.einsum("kj,jk->k", V, self.M @ V.T)
+            sq = np.einsum("kj,jk->k", V, self.gram @ V.T)
         return [math.sqrt(max(float(v), 0.0)) for v in sq]
