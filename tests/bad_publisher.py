@@ -17,6 +17,16 @@ their messages from. The ROS domain comes from the environment (``ROS_DOMAIN_ID`
 
 Prints ``published <phase> <kind>`` per message, then ``done <phase> <clock ns>``, and exits 0.
 Exits 1 with a message if a wait times out (60 s).
+
+    python tests/bad_publisher.py SCENARIO.yaml --forge cmd_vel|diagnostics|measurement
+                                                [--rate HZ] [--name NODE]
+
+Forge mode (``tests/test_crosstalk.py``): well-formed forgeries, published until the process
+is stopped, by a node named ``--name`` (default ``forger``): ``cmd_vel`` for the first sensor
+stamped the current step (the latest /clock), at every new /clock and ``--rate`` times a second;
+``diagnostics``, every sensor's health with mass 0 for every step of the run, ``--rate`` times
+a second; ``measurement``, a flood of the first sensor's reading stamped the next step at
+``--rate`` messages a second. Prints ``forging <what>`` once its publisher exists.
 """
 
 from __future__ import annotations
@@ -275,6 +285,75 @@ KINDS: dict[str, Kind] = {
 }
 
 
+def forge(scn: Scenario, what: str, rate: float, name: str) -> int:
+    """Forge mode (see the module docstring); runs until SIGINT."""
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+    from hazard_msgs_py import qos
+
+    rclpy.init()
+    node = rclpy.create_node(name, start_parameter_services=False)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    sensors = [s.name for s in scn.sensors]
+    ctx = Context(scn, 0, sensors[0], sensors[-1])
+    clock_ns = [-1]
+    node.create_subscription(Clock, Topics.CLOCK,
+                             lambda m: clock_ns.__setitem__(0, max(clock_ns[0],
+                                                                   codecs.decode_clock(m))),
+                             qos.CLOCK)
+    if what == "cmd_vel":
+        pub = node.create_publisher(TwistStamped, Topics.cmd_vel(ctx.sensor), qos.LOCKSTEP)
+
+        def send() -> None:
+            if clock_ns[0] >= 0:
+                pub.publish(codecs.encode_cmd_vel(0.3, 0.3, clock_ns[0]))
+    elif what == "diagnostics":
+        from hazard_msgs_py.codecs import SensorHealth
+
+        pub = node.create_publisher(DiagnosticArray, Topics.DIAGNOSTICS, qos.DIAGNOSTICS)
+        specs = scn.sensors
+
+        def send() -> None:
+            for k in range(scn.time.steps + 1):
+                pub.publish(codecs.encode_diagnostics(
+                    [SensorHealth(s.name, "sensitive", 0.0, s.guidance.m_thresh,
+                                  s.guidance.m_max, ()) for s in specs], k * ctx.dt_ns))
+    elif what == "measurement":
+        pub = node.create_publisher(PointCloud2, Topics.measurement(ctx.sensor), qos.LOCKSTEP)
+
+        def send() -> None:
+            now = max(clock_ns[0], 0)
+            pub.publish(_meas(Context(scn, now, ctx.sensor, ctx.other)))
+    else:
+        print(f"bad_publisher: --forge {what}: allowed cmd_vel, diagnostics, measurement",
+              file=sys.stderr)
+        return 2
+    last_clock = [-1]
+    period = max(1.0 / rate, 0.01)  # a fast flood goes out in batches, 100 a second
+    batch = max(1, round(rate * period))
+
+    def on_tick() -> None:
+        for _ in range(batch):
+            send()
+
+    node.create_timer(period, on_tick)
+    print(f"forging {what}", flush=True)
+    try:
+        while True:
+            executor.spin_once(timeout_sec=0.01)
+            if what == "cmd_vel" and clock_ns[0] != last_clock[0]:
+                last_clock[0] = clock_ns[0]
+                send()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
 def _subscribers_needed(kind: Kind) -> int:
     return len(kind.rejected_by)
 
@@ -282,11 +361,19 @@ def _subscribers_needed(kind: Kind) -> int:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="bad_publisher.py")
     ap.add_argument("scenario")
-    ap.add_argument("--kinds", required=True, help="comma-separated names of KINDS")
+    ap.add_argument("--kinds", help="comma-separated names of KINDS")
+    ap.add_argument("--forge", help="forge mode: cmd_vel, diagnostics or measurement")
+    ap.add_argument("--rate", type=float, default=20.0, help="forge mode: messages per s")
+    ap.add_argument("--name", default="forger", help="forge mode: the node name")
     ap.add_argument("--mid-run-after", type=float, default=0.2,
                     help="phase run starts once /clock passes this (s)")
     ap.add_argument("--dead", help="a sensor that dies early: phase run waits for it")
     args = ap.parse_args(argv)
+    if args.forge:
+        return forge(load_scenario(args.scenario), args.forge, args.rate, args.name)
+    if not args.kinds:
+        print("bad_publisher: give --kinds or --forge", file=sys.stderr)
+        return 2
     names = [k for k in args.kinds.split(",") if k]
     unknown = [k for k in names if k not in KINDS]
     if unknown:

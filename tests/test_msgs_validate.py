@@ -260,7 +260,9 @@ def test_topics_of_the_bad_kinds_are_the_contract_topics(scn: Scenario) -> None:
     assert topics == {Topics.measurement("sensor_0"), Topics.measurement("sensor_1"),
                       Topics.PLANT_FIELD, Topics.OBSERVER_ERROR, Topics.cmd_vel("sensor_0")}
     reasons = {r for k in KINDS.values() for r in k.rejected_by.values()}
-    assert reasons == set(Reasons.ALL) - {Reasons.DUPLICATE}, "a reason without a graph case"
+    # a flood is many messages, not one bad kind: tests/test_crosstalk.py sends one
+    assert reasons == set(Reasons.ALL) - {Reasons.DUPLICATE, Reasons.FLOOD}, \
+        "a reason without a graph case"
 
 
 def test_validation_imports_no_rclpy() -> None:

@@ -9,6 +9,12 @@ starts and once in the middle of it. The run must equal the in-process core run 
 must keep running, and each node's status on /diagnostics must count exactly the rejections
 the kinds call for, with a warning naming the topic and the reason.
 
+The bad publisher is also a foreign publisher on every topic it uses (hazard_msgs_py.peers).
+The nodes run with the default ``peer_check`` ``warn``, so each reports it (an error status
+on /diagnostics and an error line naming the topic and ``/bad_publisher``) and keeps going;
+that is what lets the rejection counts be checked here. In ``hazard run`` (``peer_check``
+``fail``) the same publisher stops the run: tests/test_crosstalk.py.
+
 Run: make build; source .venv/bin/activate; source install/setup.bash;
      python -m pytest -q tests/test_reliability_messages.py
 """
@@ -36,7 +42,7 @@ from hazard_core.scenario import Scenario, load_scenario
 from hazard_core.simulation import TrajectoryRecorder, simulate
 from hazard_msgs_py import codecs, qos
 from hazard_msgs_py.names import Topics
-from hazard_msgs_py.node_status import decode_node_status
+from hazard_msgs_py.node_status import decode_node_peers, decode_node_status
 from hazard_msgs_py.validate import Reasons
 
 pytestmark = [
@@ -138,8 +144,28 @@ def test_bad_messages_change_nothing_and_are_counted(domain_id: int, launcher: L
     np.testing.assert_array_equal([[pos[s].x, pos[s].y] for s in stamps],
                                   [p_[0] for p_ in rec.position], err_msg="sensor_0 trajectory")
 
-    # Every node kept running, warned once per topic and reason, and never crashed.
+    # Every node reported the bad publisher as a foreign publisher of each of its topics.
     ctx = Context(scn, 0, names[0], names[1])
+    topics_of = {node: {KINDS[k].topic(ctx) for _, _, k in sent if node in KINDS[k].rejected_by}
+                 for node in expected}
+
+    def peer_lines() -> dict[str, set[str]]:
+        out: dict[str, set[str]] = {}
+        for msg in diag.messages:
+            for node, lines in decode_node_peers(msg).items():
+                out.setdefault(node, set()).update(lines)
+        return out
+
+    def reported() -> bool:
+        got = peer_lines()
+        return all(any(line.startswith(f"{t}: publisher of foreign node '/bad_publisher'")
+                       for line in got.get(node, ())) for node, ts in topics_of.items()
+                   for t in ts)
+
+    probe.spin_until(reported, timeout=10.0, what="every node's report of the foreign publisher",
+                     procs=procs.values(), status=lambda: f"reported {peer_lines()}")
+
+    # Every node kept running, warned once per topic and reason, and never crashed.
     for node, proc in procs.items():
         assert proc.running(), f"{node} exited: {proc.output()[-2000:]}"
         out = proc.output()
@@ -148,6 +174,9 @@ def test_bad_messages_change_nothing_and_are_counted(domain_id: int, launcher: L
             line = (f"dropped a bad message on {KINDS[kind].topic(ctx)}: "
                     f"{KINDS[kind].rejected_by[node]}: ")
             assert line in out, f"{node} did not warn {line!r} for {kind}"
+        for topic in topics_of[node]:
+            line = f"unexpected publisher: {topic}: publisher of foreign node '/bad_publisher'"
+            assert line in out, f"{node} did not log {line!r}"
 
 
 # ---------------------------------------------------------------------------------------------

@@ -4,25 +4,118 @@ It listens to ``/diagnostics`` (mass, mode and located events of every sensor, e
 ``/observer/l2_error`` and ``/clock``, and assembles the same run record as
 ``hazard_core.study`` (events, mass and L2 error sampled every 0.1 s). A run is complete when
 the diagnostics of the last step (t_end) have arrived.
+
+It does not take what it is told on trust (issue 11); the run fails (:class:`RunRejectedError`,
+which ``hazard run`` reports with exit 1 and no result) when
+
+* a topic of the graph has a publisher other than the graph's own node
+  (:mod:`hazard_msgs_py.peers`: checked when the monitor starts, every 0.5 s and once more
+  when the record is complete), e.g. a leftover graph or a forger on the same domain;
+* two different records arrive for one step (``/diagnostics`` or ``l2_error``);
+* the mass it is told contradicts the readings it is given: it integrates every sensor's
+  ``measurement`` itself (the trapezoid of hazard_core.mass, with the scenario's dose rule)
+  and compares at each step, to 1e-9 of m_max.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped
+from rclpy.clock import Clock as WallClock
+from rclpy.clock_type import ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import PointCloud2
 
+from hazard_bringup.graph import GraphError
+from hazard_core.mass import ExposureMeter
 from hazard_core.scenario import Scenario
 from hazard_core.simulation import sample_every
-from hazard_msgs_py import codecs, qos
-from hazard_msgs_py.codecs import CodecError
+from hazard_msgs_py import codecs, peers, qos
+from hazard_msgs_py.codecs import CodecError, SensorHealth
 from hazard_msgs_py.names import Topics
 from hazard_msgs_py.runtime import quiet_sub
+
+MASS_RTOL = 1e-9
+"""The monitor's mass and the guidance's may differ by this fraction of m_max (they run the
+same code on the same readings, so they agree to rounding)."""
+
+
+class RunRejectedError(GraphError):
+    """The run's data cannot be trusted (a foreign publisher, a contradiction): no result."""
+
+
+class MassAudit:
+    """Each sensor's mass integrated from the readings the monitor hears, compared with the
+    mass the guidance reports for the same step (pure: no rclpy).
+
+    The guidance's reports come in step order (one writer, reliable); a step it never reports
+    (realtime may skip one) is skipped here too, as the guidance's own trapezoid bridges it.
+    Readings may come before or after their report: a report is checked once every sensor's
+    reading of its step is in. Readings are kept for the last :data:`KEEP_STEPS` steps, so a
+    second, different reading of a step is found.
+    """
+
+    KEEP_STEPS = 1000
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.names = [s.name for s in scenario.sensors]
+        self.dt = scenario.time.dt
+        self.meters = [ExposureMeter(s.guidance.m_max, positive=s.guidance.dose == "positive")
+                       for s in scenario.sensors]
+        self.readings: dict[int, dict[str, float]] = {}
+        self.pending: deque[tuple[int, list[float]]] = deque()
+        self.last_report = -1
+        self.checked = 0
+        """Steps checked so far."""
+
+    def reading(self, sensor: str, k: int, value: float) -> str | None:
+        """Add a reading of step k; the contradiction found, or None."""
+        got = self.readings.setdefault(k, {})
+        if sensor in got:
+            if not _same(got[sensor], value):
+                return (f"two different readings of {sensor} for step {k} "
+                        f"({got[sensor]!r} and {value!r})")
+            return None
+        got[sensor] = value
+        return self._advance()
+
+    def report(self, k: int, masses: list[float]) -> str | None:
+        """Add the reported masses of step k (a step already reported is ignored: the
+        monitor compares repeats itself); the contradiction found, or None."""
+        if k > self.last_report:
+            self.last_report = k
+            self.pending.append((k, masses))
+        return self._advance()
+
+    def _advance(self) -> str | None:
+        while self.pending and len(self.readings.get(self.pending[0][0], ())) == len(self.names):
+            k, told = self.pending.popleft()
+            values = self.readings[k]
+            t = k * self.dt
+            for name, meter, m in zip(self.names, self.meters, told, strict=True):
+                z = values[name]
+                if meter.alive and not math.isfinite(z):
+                    meter.kill(t)
+                elif meter.alive:
+                    meter.update(t, z)
+                if not abs(m - meter.m) <= MASS_RTOL * meter.m_max:
+                    return (f"the guidance reports mass {m!r} for {name} at t = {t:g} s, but "
+                            f"its readings integrate to {meter.m!r}")
+            self.checked += 1
+            if k % 100 == 0:  # prune now and then: each pass reads every kept step
+                for old in [j for j in self.readings if j < k - self.KEEP_STEPS]:
+                    del self.readings[old]
+        return None
+
+
+def _same(a: float, b: float) -> bool:
+    return a == b or (math.isnan(a) and math.isnan(b))
 
 
 class RunMonitor(Node):
@@ -43,17 +136,58 @@ class RunMonitor(Node):
         self._first_clock = self._last_clock = (0.0, 0)
         self.clock_wall: list[float] = []  # wall time of each new /clock tick (one per step)
         self.done_wall: float | None = None
+        self._final_checked = False
         self.bad = 0
+        self.audit = MassAudit(scenario)
+        self._diag_seen: dict[int, tuple[Any, ...]] = {}
+        self._l2_seen: dict[int, tuple[float, float, float]] = {}
+        self.peers = peers.PeerCheck(peers.inputs(peers.MONITOR, self.names),
+                                     self.get_namespace())
         ev = {"event_callbacks": quiet_sub()}
         self.create_subscription(DiagnosticArray, Topics.DIAGNOSTICS, self._on_diag,
                                  qos.DIAGNOSTICS, **ev)
         self.create_subscription(Vector3Stamped, Topics.OBSERVER_L2_ERROR, self._on_l2,
                                  qos.STREAM, **ev)
         self.create_subscription(Clock, Topics.CLOCK, self._on_clock, qos.CLOCK, **ev)
+        for n in self.names:
+            self.create_subscription(PointCloud2, Topics.measurement(n),
+                                     lambda msg, n=n: self._on_measurement(n, msg),
+                                     qos.LOCKSTEP, **ev)
+        self.check_peers()
+        self.create_timer(peers.POLL_S, self.check_peers,
+                          clock=WallClock(clock_type=ClockType.STEADY_TIME))
+
+    def check_peers(self) -> None:
+        """Raise RunRejectedError if a topic of the graph has an unexpected publisher."""
+        self.peers.poll(lambda t: [peers.Endpoint.from_info(i)
+                                   for i in self.get_publishers_info_by_topic(t)])
+        if self.peers.current:
+            raise RunRejectedError(f"unexpected publisher: {self.peers.current[0]}; the run's "
+                                   "data cannot be trusted, so no result")
 
     @property
     def done(self) -> bool:
-        return self.done_wall is not None and self.scenario.time.steps in self.l2
+        """The record is complete (the graph is checked once more when it first is)."""
+        complete = self.done_wall is not None and self.scenario.time.steps in self.l2
+        if complete and not self._final_checked:
+            self._final_checked = True
+            self.check_peers()
+        return complete
+
+    def _contradiction(self, what: str | None) -> None:
+        if what is not None:
+            raise RunRejectedError(f"the run contradicts itself: {what}; no result")
+
+    def _on_measurement(self, sensor: str, msg: PointCloud2) -> None:
+        try:
+            m = codecs.decode_measurement(msg)
+        except CodecError:
+            self.bad += 1
+            return
+        if m.stamp_ns % self.dt_ns or not 0 <= m.stamp_ns <= self.end_ns:
+            self.bad += 1
+            return
+        self._contradiction(self.audit.reading(sensor, m.stamp_ns // self.dt_ns, m.value))
 
     def _on_clock(self, msg: Clock) -> None:
         ns = codecs.decode_clock(msg)
@@ -81,6 +215,11 @@ class RunMonitor(Node):
             self.bad += 1
             return
         k = round(l2.stamp_ns / self.dt_ns)
+        values = (l2.error, l2.estimate_norm, l2.truth_norm)
+        seen = self._l2_seen.setdefault(k, values)
+        if not all(_same(a, b) for a, b in zip(seen, values, strict=True)):
+            self._contradiction(f"two different l2_error records for step {k} ({seen[0]!r} "
+                                f"and {values[0]!r})")
         if k % self.every == 0 or l2.stamp_ns == self.end_ns:
             self.l2[k] = l2.error
 
@@ -95,8 +234,13 @@ class RunMonitor(Node):
         if set(by_name) != set(self.names):
             return
         k = round(stamp / self.dt_ns)
+        content = _health_key([by_name[n] for n in self.names])
+        seen = self._diag_seen.setdefault(k, content)
+        if seen != content:
+            self._contradiction(f"two different /diagnostics records for step {k}")
         if k in self.mass:
-            return  # replayed
+            return  # the same record again (a writer's history)
+        self._contradiction(self.audit.report(k, [by_name[n].mass for n in self.names]))
         for n in self.names:
             for t, mode, m in by_name[n].events:
                 self.events[n].append({"t": t, "mode": mode, "m": m})
@@ -127,3 +271,8 @@ class RunMonitor(Node):
                                   "mass": {"t": ts, "m": [self.mass[k][i] for k in ks]}}
                               for i, n in enumerate(self.names)}
         return run
+
+
+def _health_key(healths: list[SensorHealth]) -> tuple[Any, ...]:
+    """What makes two sensor-health records the same (NaN-safe: masses are finite)."""
+    return tuple((h.sensor, h.mode, h.mass, h.events) for h in healths)

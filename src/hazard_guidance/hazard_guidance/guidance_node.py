@@ -11,7 +11,9 @@ life left and the step's located events.
 Every input is validated first (:mod:`hazard_msgs_py.validate`); a bad one is dropped, counted
 and reported (the node's status ``guidance`` on ``/diagnostics``, beside the sensors'). A
 finite reading from a sensor whose mass has reached m_max is rejected: an inoperative sensor
-sends NaN.
+sends NaN. Every input must come from the plant or the observer (or the bag player) alone
+(:mod:`hazard_msgs_py.peers`, checked every 0.5 s; with ``peer_check`` ``fail`` another
+publisher makes the node exit 1 naming it).
 
 With ``state_file`` set, the guidance writes its state (each sensor's mass, last reading, mode
 and events; hazard_core.Guidance.state) there after every step, and a guidance started on an
@@ -40,11 +42,12 @@ from sensor_msgs.msg import PointCloud2
 from hazard_core.guidance import Guidance
 from hazard_core.policy import Mode
 from hazard_core.scenario import Scenario
-from hazard_msgs_py import codecs, qos, validate
+from hazard_msgs_py import codecs, peers, qos, validate
 from hazard_msgs_py.codecs import FieldData, Measurement, SensorHealth
 from hazard_msgs_py.names import Topics
 from hazard_msgs_py.runtime import (
     ConfigError,
+    NodeFailedError,
     RejectionReporter,
     configure,
     quiet_pub,
@@ -115,7 +118,12 @@ class GuidanceNode(Node):
         self.reporter = RejectionReporter(self, "guidance", lambda: self.sync.last_done or 0,
                                           publisher=self.pub_diag)
         self.intake = validate.SyncIntake(self.sync, self.dt_ns, lambda: sim_now_ns(self),
-                                          self.reporter.reject)
+                                          self.reporter.reject,
+                                          max_ahead=int(settings["max_steps_ahead"]))
+        sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.peers = peers.PeerWatch(self, peers.inputs("guidance", self.names, sim_time),
+                                     str(settings["peer_check"]), self.reporter,
+                                     NodeFailedError)
         self.state = StateFile(settings["state_file"], scenario) if settings["state_file"] \
             else None
         self.catching_up = False
@@ -129,6 +137,12 @@ class GuidanceNode(Node):
         """Restore the guidance from its state file, if there is one (a restart)."""
         if self.state is None:
             return ""
+        folder = self.state.path.parent  # checked now: the first save comes after step 1
+        if not folder.is_dir() or not os.access(folder, os.W_OK | os.X_OK):
+            why = "is not a writable directory" if folder.is_dir() or folder.exists() else \
+                "does not exist"
+            raise ConfigError(f"parameter 'state_file' = '{self.state.path}': directory "
+                              f"'{folder}' {why}")
         try:
             saved = self.state.load()
         except ValueError as exc:

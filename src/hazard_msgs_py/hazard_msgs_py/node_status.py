@@ -5,7 +5,9 @@ log one: at most one warning per topic and reason every ``throttle_s`` seconds, 
 were dropped silently in between. :func:`encode_node_status` writes the counts as one
 ``DiagnosticStatus`` named after the node (``"plant"``, ``"observer"``, ``"guidance"``) with
 KeyValues ``rejected_<reason>`` for every reason of :attr:`Reasons.ALL` and ``rejected_total``;
-level OK while nothing was rejected, WARN after. These statuses have no ``hazard_guidance/``
+level OK while nothing was rejected, WARN after. Unexpected publishers of the node's inputs
+(:mod:`hazard_msgs_py.peers`) make it ERROR, with ``unexpected_publishers`` (their number) and
+one ``unexpected_publisher_<i>`` line each. These statuses have no ``hazard_guidance/``
 prefix, so :func:`hazard_msgs_py.codecs.decode_diagnostics` (sensor health) skips them, and
 :func:`decode_node_status` skips the sensor statuses. Nothing here imports rclpy.
 """
@@ -13,7 +15,7 @@ prefix, so :func:`hazard_msgs_py.codecs.decode_diagnostics` (sensor health) skip
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Final
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -22,13 +24,14 @@ from hazard_msgs_py.codecs import stamp_from_ns
 from hazard_msgs_py.exceptions import CodecError
 from hazard_msgs_py.validate import Reasons, Rejection
 
-__all__ = ["KEY_PREFIX", "NODE_NAMES", "RejectionCounter", "decode_node_status",
-           "encode_node_status"]
+__all__ = ["KEY_PREFIX", "NODE_NAMES", "PEERS_KEY", "RejectionCounter", "decode_node_peers",
+           "decode_node_status", "encode_node_status"]
 
 NODE_NAMES: Final = ("plant", "observer", "guidance")
 """Names of the node statuses (the nodes' ROS names)."""
 KEY_PREFIX: Final = "rejected_"
 TOTAL_KEY: Final = KEY_PREFIX + "total"
+PEERS_KEY: Final = "unexpected_publishers"
 
 
 class RejectionCounter:
@@ -45,6 +48,8 @@ class RejectionCounter:
         self.counts: dict[str, int] = dict.fromkeys(Reasons.ALL, 0)
         self.changed = False
         """True after a rejection until :meth:`status` is encoded again."""
+        self.peers: tuple[str, ...] = ()
+        """The node's current unexpected publishers, one line each (peers.PeerProblem)."""
         self._last_warn: dict[tuple[str, str], float] = {}
         self._silent: dict[tuple[str, str], int] = {}
 
@@ -68,15 +73,23 @@ class RejectionCounter:
         more = f" ({silent} more like it since the last warning)" if silent else ""
         return f"dropped a bad message on {topic}: {rejection}{more}"
 
+    def set_peers(self, lines: Sequence[str]) -> None:
+        """Replace the current unexpected publishers (an empty list: none any more)."""
+        self.peers = tuple(lines)
+        self.changed = True
+
     def status(self, stamp_ns: int) -> DiagnosticArray:
         """The counts as a DiagnosticArray stamped ``stamp_ns``; clears :attr:`changed`."""
         self.changed = False
-        return encode_node_status(self.node, self.counts, stamp_ns)
+        return encode_node_status(self.node, self.counts, stamp_ns, self.peers)
 
 
-def encode_node_status(node: str, counts: Mapping[str, int], stamp_ns: int) -> DiagnosticArray:
+def encode_node_status(node: str, counts: Mapping[str, int], stamp_ns: int,
+                       peers: Sequence[str] = ()) -> DiagnosticArray:
     """One DiagnosticStatus named ``node``: KeyValues ``rejected_<reason>`` (every reason of
-    :attr:`Reasons.ALL`, 0 when absent from ``counts``) and ``rejected_total``."""
+    :attr:`Reasons.ALL`, 0 when absent from ``counts``) and ``rejected_total``; with
+    ``peers`` (unexpected publishers, one line each) level ERROR, ``unexpected_publishers``
+    and ``unexpected_publisher_<i>``."""
     full = {reason: int(counts.get(reason, 0)) for reason in Reasons.ALL}
     total = sum(full.values())
     status = DiagnosticStatus()
@@ -88,8 +101,15 @@ def encode_node_status(node: str, counts: Mapping[str, int], stamp_ns: int) -> D
     else:
         parts = ", ".join(f"{reason} {n}" for reason, n in full.items() if n)
         status.message = f"rejected {total} input message(s): {parts}"
+    if peers:
+        status.level = DiagnosticStatus.ERROR
+        status.message = f"{len(peers)} unexpected publisher(s): {peers[0]}; {status.message}"
     status.values = [KeyValue(key=KEY_PREFIX + reason, value=str(n)) for reason, n in full.items()]
     status.values.append(KeyValue(key=TOTAL_KEY, value=str(total)))
+    if peers:
+        status.values.append(KeyValue(key=PEERS_KEY, value=str(len(peers))))
+        status.values += [KeyValue(key=f"unexpected_publisher_{i}", value=line)
+                          for i, line in enumerate(peers)]
     msg = DiagnosticArray()
     msg.header.stamp = stamp_from_ns(stamp_ns)
     msg.status = [status]
@@ -120,4 +140,17 @@ def decode_node_status(msg: DiagnosticArray,
                 raise CodecError(f"node status {name!r} key {key!r} is {kv.value!r}, "
                                  "not an integer") from exc
         out[name] = counts
+    return out
+
+
+def decode_node_peers(msg: DiagnosticArray,
+                      names: tuple[str, ...] = NODE_NAMES) -> dict[str, list[str]]:
+    """The unexpected publishers each node status in ``msg`` reports (node -> lines; an empty
+    list for a node that reports none)."""
+    out: dict[str, list[str]] = {}
+    for status in msg.status:
+        name = str(status.name)
+        if name in names:
+            out[name] = [str(kv.value) for kv in status.values
+                         if str(kv.key).startswith("unexpected_publisher_")]
     return out

@@ -13,24 +13,27 @@ Checks run in this order, so a message is counted under its first problem: it de
 outside_domain, dead_sensor), then its stamp (off_grid, stale, future). The stamp comes last
 because whether a stamp is stale depends on when the message arrives; a message with bad
 content is counted as bad content whenever it arrives. :class:`SyncIntake`, the gate in front
-of a node's stamp sync, adds duplicate: a second message for a topic and stamp the node still
-holds is rejected, so the first one stands.
+of a node's stamp sync, adds flood before all of them (a per-topic rate limit,
+:class:`FloodGate`, checked before decoding) and duplicate after them: a second message for a
+topic and stamp the node still holds is rejected, so the first one stands.
 
 Stamp window (:func:`window_after`): an observer or guidance input is stale at or before the
 last stamp the node has processed, and in the future more than :data:`MAX_STEPS_AHEAD` steps
 after the node's current time, the later of that last stamp and its sim clock (``/clock``,
-when it runs with ``use_sim_time``). The bound is the ``max_ahead`` argument; the nodes use
-the default. The plant is the time source: a command must be stamped exactly its current step
+when it runs with ``use_sim_time``). The bound is the ``max_ahead`` argument: the node setting
+``max_steps_ahead``, 100 by default and :data:`LOCKSTEP_STEPS_AHEAD` (2) in ``hazard run``'s
+lockstep. The plant is the time source: a command must be stamped exactly its current step
 (:func:`window_at`).
 
 Cost, measured on the paper scenario (2 cores): a few microseconds per message on top of
 decoding. A field takes 32 us to decode and 4 us more to check, a measurement 10 us and 2 us
-(with the stamp window), a command 2 us and 2 us.
+(with the stamp window), a command 2 us and 2 us. The flood gate adds about 2 us a message.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Final, Generic, Protocol, TypeVar
@@ -46,8 +49,10 @@ from hazard_msgs_py.names import Frames
 from hazard_msgs_py.sync import StampSync
 
 __all__ = [
+    "LOCKSTEP_STEPS_AHEAD",
     "MAX_STEPS_AHEAD",
     "Expected",
+    "FloodGate",
     "Reasons",
     "Rejection",
     "SyncIntake",
@@ -68,15 +73,35 @@ __all__ = [
 ]
 
 MAX_STEPS_AHEAD: Final = 100
-"""How many steps past its current time an observer or guidance input may be stamped.
+"""How many steps past its current time an observer or guidance input may be stamped, by
+default (the node setting ``max_steps_ahead``).
 
-In lockstep an input is at most one step ahead of the last processed stamp (the plant
-publishes t_k+1 only after every node has finished t_k). In realtime the current time follows
-the sim clock, which can trail the data by a few steps; 100 steps (1 s of the paper scenario)
-is ample slack for that, equals the history of the field writers (qos.FIELDS, depth 100), and
-bounds the observer's catch-up (it integrates across a gap step by step) to 100 steps. A
-message stamped further ahead (say t = 1e6 s) would otherwise complete a stamp and make the
-node jump to it, dropping every real stamp before it as stale."""
+In realtime, and when a bag is played into a node, the data run at their own pace: the
+current time follows the sim clock, and the node can trail the data by several steps (a bag's
+/clock may lag its data by a few steps too, as the recorder heard them); 100 steps (1 s of the
+paper scenario) is ample slack, equals the history of the field writers (qos.FIELDS, depth
+100), and bounds the observer's catch-up (it integrates across a gap step by step) to 100
+steps. A message stamped further ahead (say t = 1e6 s) would otherwise complete a stamp and
+make the node jump to it, dropping every real stamp before it as stale."""
+LOCKSTEP_STEPS_AHEAD: Final = 2
+"""The look-ahead a lockstep graph needs (``hazard run`` sets ``max_steps_ahead`` to it).
+
+In lockstep an input is at most one step ahead of the last processed stamp: the plant
+publishes t_k+1 only after the guidance's command for t_k, which needs the observer's error
+at t_k. Two steps is what a restarted guidance needs: it resumes at the last step it saved,
+which may be one before the last command it sent (it saves after publishing), while the
+plant's history already holds the next step. A reading stamped further ahead is rejected as
+future, so it cannot be taken before its legitimate publisher sends one for that stamp (the
+real one would then be a duplicate)."""
+FLOOD_BURST: Final = 2000
+"""Messages a topic may bring at once (:class:`FloodGate`): twice the history of the lockstep
+writers (qos.LOCKSTEP, depth 1000), which a node that joins late receives in one burst."""
+FLOOD_PER_STEP: Final = 10
+"""Messages per topic and step of the node's time (its last processed stamp, or the sim
+clock when that is later) the gate lets through on top (the legitimate rate is one)."""
+FLOOD_PER_S: Final = 200.0
+"""Messages per topic and wall second it lets through while the node's time stands still,
+so a legitimate message still gets in now and then during a flood."""
 
 _BASE_LINK: Final = "/base_link"
 _GRID_TOL: Final = 1e-9
@@ -110,8 +135,11 @@ class Reasons:
     """A second message for a stamp and topic the node already holds."""
     FUTURE: Final = "future"
     """A stamp too far after the node's current time (see :data:`MAX_STEPS_AHEAD`)."""
+    FLOOD: Final = "flood"
+    """More messages on a topic than its rate limit allows (:class:`FloodGate`); dropped
+    before decoding."""
     ALL: Final = (MALFORMED, SIZE, NON_FINITE, GEOMETRY, FRAME, UNKNOWN_SENSOR, OUTSIDE_DOMAIN,
-                  DEAD_SENSOR, OFF_GRID, STALE, DUPLICATE, FUTURE)
+                  DEAD_SENSOR, OFF_GRID, STALE, DUPLICATE, FUTURE, FLOOD)
 
 
 @dataclass(frozen=True, slots=True)
@@ -374,15 +402,17 @@ T = TypeVar("T")
 
 
 def check_in_window(check: Callable[[Window], T | Rejection], last_done_ns: int | None,
-                    dt_ns: int, now_ns: Callable[[], int]) -> T | Rejection:
+                    dt_ns: int, now_ns: Callable[[], int],
+                    max_ahead: int = MAX_STEPS_AHEAD) -> T | Rejection:
     """Run an observer or guidance ``check`` with :func:`window_after` of the last processed
-    stamp; only a future verdict is checked again against the node's current time
-    ``now_ns()`` (its sim clock, 0 without one), which is read only then (2 us)."""
-    got = check(window_after(last_done_ns, dt_ns))
+    stamp (``max_ahead`` steps of look-ahead); only a future verdict is checked again against
+    the node's current time ``now_ns()`` (its sim clock, 0 without one), which is read only
+    then (2 us)."""
+    got = check(window_after(last_done_ns, dt_ns, max_ahead=max_ahead))
     if isinstance(got, Rejection) and got.reason == Reasons.FUTURE:
         now = now_ns()
         if now > 0:
-            got = check(window_after(last_done_ns, dt_ns, now))
+            got = check(window_after(last_done_ns, dt_ns, now, max_ahead))
     return got
 
 
@@ -393,24 +423,88 @@ class _Stamped(Protocol):
 S = TypeVar("S", bound=_Stamped)
 
 
+class FloodGate:
+    """A token bucket per topic, checked before a message is decoded: each topic holds up to
+    ``burst`` tokens, gains ``per_step`` for every step the node's time advances
+    (:meth:`reached`) and ``per_s`` per wall second, and each message takes one. A message that
+    finds no token is rejected as flood. ``clock`` gives wall seconds (monotonic; injectable
+    for tests).
+
+    The gate bounds the work a flood can cause a node (a dropped message costs ~1 us instead
+    of its decoding and checks) and counts it; it cannot tell a forged message from a real
+    one (rclpy 7.1.6 gives a subscription callback no publisher GID), so it is no defence
+    against a forger: the peer check (:mod:`hazard_msgs_py.peers`) is.
+    """
+
+    def __init__(self, burst: int = FLOOD_BURST, per_step: int = FLOOD_PER_STEP,
+                 per_s: float = FLOOD_PER_S, clock: Callable[[], float] = time.monotonic) -> None:
+        self.burst = float(burst)
+        self.per_step = per_step
+        self.per_s = per_s
+        self._clock = clock
+        self._tokens: dict[str, tuple[float, float]] = {}  # topic -> (tokens, at wall time)
+        self.step = 0
+        """The latest step of the node's time the gate has been told of."""
+
+    def reached(self, step: int) -> None:
+        """The node's time is at ``step``: every topic gains ``per_step`` tokens for each step
+        since the latest one it was told of (a topic not seen yet starts with a full
+        bucket). Cheap when nothing changed (one comparison)."""
+        if step > self.step:
+            add = (step - self.step) * self.per_step
+            self.step = step
+            self._tokens = {t: (min(n + add, self.burst), at)
+                            for t, (n, at) in self._tokens.items()}
+
+    def admit(self, topic: str) -> Rejection | None:
+        """Take a token for one message on ``topic``: None, or a flood rejection."""
+        now = self._clock()
+        tokens, at = self._tokens.get(topic, (self.burst, now))
+        tokens = min(tokens + (now - at) * self.per_s, self.burst)
+        if tokens < 1.0:
+            self._tokens[topic] = (tokens, now)
+            return Rejection(Reasons.FLOOD, f"more than {self.burst:g} messages at once, "
+                                            f"{self.per_step} per step or {self.per_s:g} per "
+                                            "s on this topic")
+        self._tokens[topic] = (tokens - 1.0, now)
+        return None
+
+
 class SyncIntake(Generic[S]):
     """The gate in front of an observer's or guidance's :class:`~hazard_msgs_py.sync.StampSync`:
-    each message is checked in the stamp window of the sync's last completed stamp
-    (:func:`check_in_window`), a second message for a (key, stamp) still held is a
-    :func:`duplicate`, and a rejection goes to ``reject(topic, rejection)`` (the node's
-    reporter) instead of the sync."""
+    a message first passes the :class:`FloodGate` of its topic, then is checked in the stamp
+    window of the sync's last completed stamp (:func:`check_in_window`, ``max_ahead`` steps of
+    look-ahead); a second message for
+    a (key, stamp) still held is a :func:`duplicate`, and a rejection goes to
+    ``reject(topic, rejection)`` (the node's reporter) instead of the sync."""
 
     def __init__(self, sync: StampSync[S], dt_ns: int, now_ns: Callable[[], int],
-                 reject: Callable[[str, Rejection], None]) -> None:
+                 reject: Callable[[str, Rejection], None],
+                 flood: FloodGate | None = None, max_ahead: int = MAX_STEPS_AHEAD) -> None:
         self.sync = sync
         self.dt_ns = dt_ns
         self.now_ns = now_ns
         self.reject = reject
+        self.max_ahead = max_ahead
+        self.flood = flood if flood is not None else FloodGate()
 
     def offer(self, topic: str, key: str,
               check: Callable[[Window], S | Rejection]) -> S | None:
         """The accepted value (not yet filed: ``sync.add`` it), or None if it was rejected."""
-        got = check_in_window(check, self.sync.last_done, self.dt_ns, self.now_ns)
+        done = self.sync.last_done
+        if done is not None:
+            self.flood.reached(done // self.dt_ns)
+        flood = self.flood.admit(topic)
+        if flood is not None:  # the sim clock may be ahead of the last processed stamp
+            now = self.now_ns()
+            if now > 0:
+                self.flood.reached(now // self.dt_ns)
+                flood = self.flood.admit(topic)
+        if flood is not None:
+            self.reject(topic, flood)
+            return None
+        got = check_in_window(check, self.sync.last_done, self.dt_ns, self.now_ns,
+                              self.max_ahead)
         if not isinstance(got, Rejection) and self.sync.holds(key, got.stamp_ns):
             got = duplicate(got.stamp_ns)
         if isinstance(got, Rejection):

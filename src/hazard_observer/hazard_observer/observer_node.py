@@ -8,7 +8,9 @@ For each stamp t_k it waits for every ``/<sensor>/measurement`` and the true ``/
 Every input is validated first (:mod:`hazard_msgs_py.validate`); a bad one is dropped, counted
 and reported (the node's status ``observer`` on ``/diagnostics``). A sensor whose processed
 reading was NaN is inoperative for good (the plant never revives it), so a later finite
-reading from it is rejected.
+reading from it is rejected. Every input must come from the plant (or the bag player) alone
+(:mod:`hazard_msgs_py.peers`, checked every 0.5 s; with ``peer_check`` ``fail`` another
+publisher makes the node exit 1 naming it).
 """
 
 from __future__ import annotations
@@ -22,10 +24,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
 from hazard_core.observer import Observer
-from hazard_msgs_py import codecs, qos, validate
+from hazard_msgs_py import codecs, peers, qos, validate
 from hazard_msgs_py.codecs import FieldData, Measurement
 from hazard_msgs_py.names import Topics
 from hazard_msgs_py.runtime import (
+    NodeFailedError,
     RejectionReporter,
     configure,
     quiet_pub,
@@ -41,7 +44,7 @@ FIELD = "/field"
 class ObserverNode(Node):
     def __init__(self) -> None:
         super().__init__("observer")
-        scenario, _ = configure(self, "observer")
+        scenario, settings = configure(self, "observer")
         self.scenario = scenario
         self.core = Observer(scenario)
         self.mesh = self.core.disc.mesh
@@ -65,7 +68,12 @@ class ObserverNode(Node):
         self.dead: set[str] = set()
         self.reporter = RejectionReporter(self, "observer", lambda: self.sync.last_done or 0)
         self.intake = validate.SyncIntake(self.sync, self.dt_ns, lambda: sim_now_ns(self),
-                                          self.reporter.reject)
+                                          self.reporter.reject,
+                                          max_ahead=int(settings["max_steps_ahead"]))
+        sim_time = bool(self.get_parameter("use_sim_time").value)
+        self.peers = peers.PeerWatch(self, peers.inputs("observer", self.names, sim_time),
+                                     str(settings["peer_check"]), self.reporter,
+                                     NodeFailedError)
         self.get_logger().info(f"observer: {self.core.disc.n} states, {len(self.names)} sensor(s)")
 
     def _on_measurement(self, name: str, msg: PointCloud2) -> None:

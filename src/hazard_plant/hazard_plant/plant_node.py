@@ -13,9 +13,14 @@ Publishes, at every step k (stamp t_k = k dt, sim time): ``/clock``, each sensor
 
 Every command is validated first (:mod:`hazard_msgs_py.validate`): finite, in the ``map``
 frame, stamped exactly the current step (the plant is the time source: nothing can be stamped
-after it), one per sensor and step. A bad one is dropped, counted and reported (the node's
-status ``plant`` on ``/diagnostics``). In realtime a command for a step the plant has already
-left is late, not bad: it is ignored without a warning, as before.
+after it), one per sensor and step, and within the topic's rate limit (validate.FloodGate).
+A bad one is dropped, counted and reported (the node's status ``plant`` on ``/diagnostics``).
+In realtime a command for a step the plant has already left is late, not bad: it is ignored
+without a warning, as before.
+
+Every ``cmd_vel`` must come from the guidance alone (:mod:`hazard_msgs_py.peers`), checked at
+the start and every 0.5 s: another publisher is an error on /diagnostics and in the log, and
+with ``peer_check`` ``fail`` (hazard run) the plant exits 1 naming it.
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
 from hazard_core.plant import Plant
-from hazard_msgs_py import codecs, qos, validate
+from hazard_msgs_py import codecs, peers, qos, validate
 from hazard_msgs_py.names import Topics
 from hazard_msgs_py.runtime import (
     NodeFailedError,
@@ -85,6 +90,10 @@ class PlantNode(Node):
         self.expected = validate.Expected.from_scenario(scenario, self._x_nodes, self._y_nodes)
         self._cmd_topics = [Topics.cmd_vel(n) for n in self.names]
         self.reporter = RejectionReporter(self, "plant", lambda: self.core.k * self.dt_ns)
+        self.flood = validate.FloodGate()
+        self.peers = peers.PeerWatch(self, peers.inputs("plant", self.names),
+                                     str(settings["peer_check"]), self.reporter,
+                                     NodeFailedError)
         self.done = False
         self.started = False
         self._gate_since = self.get_clock().now()
@@ -112,6 +121,7 @@ class PlantNode(Node):
                                        "and the observer (/plant/field subscriber)")
             return
         self._gate.cancel()
+        self.peers.poll()  # the graph as it starts: fail before the first step
         self.started = True
         self._progress = self._logged = time.monotonic()
         if self.mode == "lockstep":
@@ -154,7 +164,9 @@ class PlantNode(Node):
     # ---------------------------------------------------------------- commands
     def _on_cmd(self, i: int, msg: TwistStamped) -> None:
         now = self.core.k * self.dt_ns
-        cmd = validate.check_command(msg, self.expected, self.names[i], validate.window_at(now))
+        cmd = (self.flood.admit(self._cmd_topics[i])
+               or validate.check_command(msg, self.expected, self.names[i],
+                                         validate.window_at(now)))
         if (not isinstance(cmd, Rejection) and self.mode == "lockstep"
                 and cmd.stamp_ns in self._by_stamp[i]):
             cmd = validate.duplicate(cmd.stamp_ns)
@@ -183,6 +195,7 @@ class PlantNode(Node):
                 for s in [s for s in self._by_stamp[i] if s < now]:
                     del self._by_stamp[i][s]
             self.core.step(cmds)
+            self.flood.reached(self.core.k)
             self._publish()
             self._progress = self._logged = time.monotonic()
 
@@ -228,6 +241,7 @@ class PlantNode(Node):
                 if latest is not None and now - latest[0] <= timeout_ns:
                     cmds[i] = (latest[1], latest[2])
             self.core.step(cmds)
+            self.flood.reached(self.core.k)
             self._publish()
             if self.done:
                 break
