@@ -98,6 +98,19 @@ class GuidanceNode(Node):
         scenario, settings = configure(self, "guidance")
         self.scenario = scenario
         self.core = Guidance(scenario)
+        if self.core.needs_covariance or self.core.needs_estimate:
+            # The node graph carries the error field only; the estimate and its covariance
+            # reach the guidance with the vehicle-stack intake (issue 10).
+            used = next(s for s in scenario.sensors
+                        if s.guidance.policy in ("binary", "ternary")
+                        and (s.guidance.information != "error" or s.guidance.averse == "hazard"))
+            key, value = (("guidance.information", used.guidance.information)
+                          if used.guidance.information != "error"
+                          else ("guidance.averse", used.guidance.averse))
+            raise ConfigError(f"parameter '{key}' = '{value}' of sensor {used.name}: allowed in "
+                              "the node graph only information 'error' with averse "
+                              "'information' (truth-free guidance runs in-process: python -m "
+                              "hazard_core.study)")
         self.mesh = self.core.mesh
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
