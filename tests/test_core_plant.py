@@ -74,3 +74,47 @@ def test_inoperative_sensor_reads_nan_and_its_vehicle_stops(
     plant.step(cmd)
     assert_allclose(plant.measurements().positions, pos, atol=0)
     assert np.all(plant.measurements().velocities == 0.0)
+
+
+def _noisy_scenario(make_scenario: Callable[..., Any], seed: int, noise: float) -> Any:
+    return make_scenario({
+        "pde": {"initial": "sin(pi*x)*sin(pi*y)", "diffusion_x": 0.05, "diffusion_y": 0.05},
+        "time": {"seed": seed},
+        "sensors": {"clean": {"position": [0.3, 0.4]},
+                    "noisy": {"position": [0.6, 0.5], "noise": noise}},
+    })
+
+
+def _readings(plant: Plant, steps: int) -> np.ndarray:
+    cmd = np.array([[0.2, 0.1], [-0.1, 0.2]])
+    out = [plant.measurements().values]
+    for _ in range(steps):
+        plant.step(cmd)
+        out.append(plant.measurements().values)
+    return np.array(out)
+
+
+def test_sensor_noise_is_the_seeded_per_sensor_draw_and_nothing_else(
+        make_scenario: Callable[..., Any]) -> None:
+    # Each reading gets noise * N(0, 1) from default_rng([time.seed, sensor index]), one draw
+    # per reading; a noise-0 sensor draws nothing and the true field is untouched.
+    steps, seed, noise = 40, 11, 0.05
+    noisy = Plant(_noisy_scenario(make_scenario, seed, noise))
+    clean = Plant(_noisy_scenario(make_scenario, seed, 0.0))
+    got, ref = _readings(noisy, steps), _readings(clean, steps)
+    np.testing.assert_array_equal(got[:, 0], ref[:, 0])
+    np.testing.assert_array_equal(noisy.u, clean.u)
+    draws = noise * np.random.default_rng([seed, 1]).standard_normal(steps + 1)
+    np.testing.assert_array_equal(got[:, 1], ref[:, 1] + draws)
+    # reproducible with the same seed, different with another
+    np.testing.assert_array_equal(_readings(Plant(_noisy_scenario(make_scenario, seed, noise)),
+                                            steps), got)
+    other = _readings(Plant(_noisy_scenario(make_scenario, seed + 1, noise)), steps)
+    assert np.all(other[:, 1] != got[:, 1])
+
+
+def test_exposure_meter_integrates_the_noisy_reading(make_scenario: Callable[..., Any]) -> None:
+    plant = Plant(_noisy_scenario(make_scenario, 3, 0.3))
+    z = _readings(plant, 30)[:, 1]
+    dt = plant.dt
+    assert_allclose(plant.meters[1].m, dt * (np.sum(z) - 0.5 * (z[0] + z[-1])), rtol=1e-13)

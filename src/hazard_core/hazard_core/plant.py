@@ -5,6 +5,14 @@ Each step the plant moves every vehicle under its held command, advances the tru
 sensor at its new pose. A sensor's exposure is physical, so the plant also runs the sensor's
 :class:`~hazard_core.mass.ExposureMeter`: once the accumulated mass reaches m_max the sensor
 is inoperative, its readings are NaN ("no reading") and its vehicle is commanded to stop.
+
+Sensor noise (``sensors.*.noise``, the std of a reading in field units): each reading gets
+an independent N(0, noise^2) draw from the sensor's own generator,
+``np.random.default_rng([time.seed, sensor index])``, one draw per reading taken (none once the
+sensor is inoperative). A run is therefore reproducible, a sensor's noise does not depend on
+how many other sensors there are, and the plant node (the same Plant) gives the same bits. A
+sensor with noise 0 draws nothing. The exposure meter integrates the noisy reading: that is
+what the sensor sees.
 """
 
 from __future__ import annotations
@@ -48,10 +56,14 @@ class Plant:
         self.disc = disc or Discretization(scenario)
         self.dt = scenario.time.dt
         self.integrator = Integrator(self.disc.M, self.disc.A, self.dt, scenario.time.scheme,
-                                     self.disc.mass_matvec)
+                                     self.disc.mass_matvec, label="true field")
         self.integrator.reset(self.disc.u0, self.disc.load(0.0))
         self.vehicles = [Vehicle(s, scenario.domain) for s in scenario.sensors]
-        self.meters = [ExposureMeter(s.guidance.m_max) for s in scenario.sensors]
+        self.meters = [ExposureMeter(s.guidance.m_max, positive=s.guidance.dose == "positive")
+                       for s in scenario.sensors]
+        seed = scenario.time.seed
+        self._noise = {i: (s.noise, np.random.default_rng([seed, i]))
+                       for i, s in enumerate(scenario.sensors) if s.noise > 0.0}
         self.k = 0
         self._values = np.zeros(len(self.vehicles))
         self._read()
@@ -80,6 +92,9 @@ class Plant:
                 continue
             x, y = veh.position
             z = sensor_stencil(self.disc, veh.spec, float(x), float(y)).apply(self.integrator.u)
+            noisy = self._noise.get(i)
+            if noisy is not None:
+                z += noisy[0] * float(noisy[1].standard_normal())
             meter.update(t, z)
             self._values[i] = z
 
