@@ -418,7 +418,8 @@ def test_killed_observer_fails_the_run_and_leaves_nothing(domain_id: int, launch
     clock = probe.record(Topics.CLOCK, Clock, qos.CLOCK)
     run = launcher.start("hazard", [
         hazard_executable(), "run", "paper", "--duration", "60", "--mode", "realtime",
-        "--policy", "binary", "--domain-id", str(domain_id)], ros_env(domain_id))
+        "--policy", "binary", "--domain-id", str(domain_id), "--partition", "none"],
+        ros_env(domain_id))  # the probe listens in the default partition
     observers: list[int] = []
 
     def observer_found() -> bool:

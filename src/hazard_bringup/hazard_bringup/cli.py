@@ -2,50 +2,118 @@
 
     hazard run [SCENARIO] [--policy binary|ternary|both] [--mode lockstep|realtime] [--rate R]
                [--duration S] [--sensors N] [--domain-id N] [--discovery-range R]
-               [--json] [--log-dir DIR]
+               [--partition NAME|none] [--json] [--log-dir DIR]
                [--record PATH [--compression none|zstd|lz4]]
 
 Starts hazard_plant, hazard_observer and hazard_guidance as separate OS processes with the
-scenario's parameters, on an isolated ROS domain (a random domain id unless ``--domain-id``
-is given; discovery on localhost only unless ``--discovery-range`` says otherwise), one run per
-policy. It shows the sim time when attached to a terminal, forwards Ctrl-C, stops every child
-cleanly, and exits non-zero naming the node if one fails. It prints the same summary as
+scenario's parameters, isolated from other ROS graphs (:mod:`hazard_bringup.isolation`): on a
+random ROS domain that has no participant on this machine unless ``--domain-id`` is given
+(then the participants already there are logged), in a DDS partition of its own unless
+``--partition`` says otherwise, and discovering on localhost only unless
+``--discovery-range`` says otherwise; one run per policy. It shows the sim time when attached
+to a terminal, stops every child cleanly on Ctrl-C, SIGTERM or SIGHUP (and a child dies with
+it even if it is killed outright: :mod:`hazard_bringup.graph`), and exits non-zero naming the
+node if one fails, keeping the nodes' logs. It prints the same summary as
 ``python -m hazard_core.study``: the event table next to the paper's, or with ``--json`` the
 same JSON schema.
 
-Exit codes: 0 done; 1 a node failed or the run stalled; 2 bad input; 130 interrupted.
+Exit codes: 0 done; 1 a node failed or the run stalled; 2 bad input; 128 + the signal when
+stopped by one: 129 SIGHUP, 130 SIGINT (Ctrl-C), 143 SIGTERM.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import json
 import math
 import os
-import random
+import shutil
+import signal
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
-from importlib import resources
+from collections.abc import Iterator, Sequence
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import yaml
 
+from hazard_bringup import isolation
 from hazard_bringup.graph import NODES, RECORDER, GraphError, NodeGraph, describe_exit
+from hazard_core import footprint
 from hazard_core.errors import HazardCoreError
 from hazard_core.scenario import Scenario, load_scenario, scenario_from_dict
-from hazard_core.study import event_table, write_plot
+from hazard_core.study import check_sampling, event_table, memory_budget, plot_problem, write_plot
 from hazard_msgs_py.names import Topics
 
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""Each stops the run cleanly; the exit code is 128 + the signal number (130, 143, 129)."""
 DISCOVERY_RANGES = ("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT")
+PROFILE_VAR = "FASTRTPS_DEFAULT_PROFILES_FILE"
 
 
 class RunFailedError(RuntimeError):
     pass
+
+
+class StopRequested(BaseException):
+    """A stop signal (SIGTERM, SIGHUP) arrived; unwinds like KeyboardInterrupt does."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+_stop_signal: list[int] = []
+"""The first stop signal received (at most one entry)."""
+_deferring: list[bool] = [False]
+
+
+def _stop_exception(signum: int) -> BaseException:
+    return KeyboardInterrupt() if signum == signal.SIGINT else StopRequested(signum)
+
+
+def _on_stop_signal(signum: int, frame: FrameType | None) -> None:
+    """Unwind the run on the first stop signal (at the end of a :func:`_stops_deferred`
+    block if one is running); later signals are ignored, so the code that stops the children
+    is never cut short."""
+    if _stop_signal:
+        return
+    _stop_signal.append(signum)
+    if not _deferring[0]:
+        raise _stop_exception(signum)
+
+
+@contextlib.contextmanager
+def _stops_deferred() -> Iterator[None]:
+    """Hold a stop signal back while children are started or stopped; it unwinds the run
+    right after the block."""
+    outer = _deferring[0]
+    _deferring[0] = True
+    try:
+        yield
+    finally:
+        _deferring[0] = outer
+    if _stop_signal and not outer:
+        raise _stop_exception(_stop_signal[0])
+
+
+def _stopped() -> int:
+    """Say that a stop signal ended the run; its exit code (128 + the signal)."""
+    signum = _stop_signal[0] if _stop_signal else signal.SIGINT
+    _say(f"\nhazard run: stopped by {signal.Signals(signum).name}; nodes stopped")
+    return 128 + signum
+
+
+def _say(text: str) -> None:
+    """A line on stderr; a terminal that is gone (SIGHUP) must not turn a stop into a
+    traceback."""
+    with contextlib.suppress(OSError):
+        print(text, file=sys.stderr, flush=True)
 
 
 def with_sensors(scenario: Scenario, n: int) -> Scenario:
@@ -90,11 +158,16 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     common = ["-p", f"scenario:={path}"]
     bag = record_path(args, policy)
     clock_listeners = 3 + (bag is not None)  # observer, guidance, monitor (+ recorder)
+    strict = [*common, "-p", "peer_check:=fail"]  # a foreign publisher fails the run
+    if args.max_memory is not None:  # the nodes check their own share against it
+        strict += ["-p", f"max_memory:={memory_budget(args.max_memory)}"]
+    # lockstep needs 2 steps of look-ahead (validate.LOCKSTEP_STEPS_AHEAD), realtime the default
+    ahead = ["-p", "max_steps_ahead:=2"] if args.mode == "lockstep" else []
     params = {
-        "plant": [*common, "-p", f"mode:={args.mode}", "-p", f"rate:={float(args.rate)}",
+        "plant": [*strict, "-p", f"mode:={args.mode}", "-p", f"rate:={float(args.rate)}",
                   "-p", f"min_clock_subscribers:={clock_listeners}"],
-        "observer": [*common, "-p", "use_sim_time:=true"],
-        "guidance": [*common, "-p", "use_sim_time:=true"],
+        "observer": [*strict, *ahead, "-p", "use_sim_time:=true"],
+        "guidance": [*strict, *ahead, "-p", "use_sim_time:=true"],
     }
     nodes = list(NODES)
     if bag is not None:
@@ -112,18 +185,21 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     executor.add_node(monitor)
     t0 = time.monotonic()
     last_progress, last_clock = t0, -1
+    finished = False
     try:
-        graph.start()
+        with _stops_deferred():
+            graph.start()
         while not monitor.done:
             # spin_once, not spin_until_future_complete on a never-done Future: rclpy 7.1.6
             # adds a wake callback to that Future on every call (0.6 kB a step, for good)
             executor.spin_once(timeout_sec=0.1)
             dead = graph.failed()
             if dead is not None:
-                graph.stop()
+                with _stops_deferred():
+                    graph.stop()
                 tail = graph.tail(dead.name)
                 raise RunFailedError(f"node '{dead.name}' exited during the {policy} run "
-                                f"({describe_exit(dead.popen.returncode)})"
+                                f"({describe_exit(dead.popen.returncode)}; log {dead.log})"
                                 + (f"; its last output:\n{tail}" if tail else ""))
             now = time.monotonic()
             if monitor.clock_ns != last_clock:
@@ -133,19 +209,26 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
                                 f"the {policy} run made no progress for {args.stall_timeout:g} s "
                                 f"(sim time {max(last_clock, 0) / 1e9:g} s, "
                                 f"{len(monitor.mass)} health and {len(monitor.l2)} error "
-                                f"samples); logs in {log_dir}")
+                                f"samples); the nodes' logs are in {log_dir}")
             if show:
                 print(f"\r{policy}: t = {max(monitor.clock_ns, 0) / 1e9:6.2f} / "
                       f"{scn.time.t_end:g} s", end="", file=sys.stderr, flush=True)
         if show:
             print(file=sys.stderr)
+        finished = True
     finally:
-        if bag is not None:  # first, so it drains while the publishers are still up
-            graph.stop(timeout=35.0, only=["recorder"])
-        codes = graph.stop()
-        executor.remove_node(monitor)
-        executor.shutdown()
-        monitor.destroy_node()
+        with _stops_deferred():
+            if bag is not None:
+                # A finished run: the recorder first, so it drains while the publishers are
+                # still up. A run cut short: the nodes first, or the recorder would drain a
+                # graph that keeps stepping until its deadline (30 s).
+                first = ["recorder"] if finished else [n for n, _, _ in NODES]
+                graph.stop(timeout=35.0 if finished else 5.0, only=first)
+                graph.stop(timeout=35.0, only=["recorder"])
+            codes = graph.stop()
+            executor.remove_node(monitor)
+            executor.shutdown()
+            monitor.destroy_node()  # type: ignore[no-untyped-call]
     bad = {n: c for n, c in codes.items() if c not in (0, -2, 130)}
     if bad:
         name, code = next(iter(bad.items()))
@@ -167,6 +250,52 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
         "missed_steps": len(missing),
     }
     return monitor.record(), timing
+
+
+def isolate(args: argparse.Namespace, workdir: Path) -> tuple[int, str | None]:
+    """Choose the run's ROS domain and partition, and set up this process's environment (the
+    nodes inherit it) before rclpy starts: (domain id, partition or None)."""
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = args.discovery_range
+    if args.domain_id is None:
+        domain = isolation.pick_free_domain()
+    else:
+        domain = args.domain_id
+        used = isolation.domain_ports_in_use(domain)
+        if used:
+            _say(f"hazard run: ROS domain {domain} already has "
+                 f"{isolation.describe_domain_use(domain, used)} on this machine"
+                 + ("; the run's own partition keeps them apart" if args.partition != "none"
+                    else "; with --partition none they can exchange messages with the run"))
+    if os.environ.get(PROFILE_VAR):  # the user's own Fast DDS profile: use it as it is
+        if args.partition is None:
+            _say(f"hazard run: {PROFILE_VAR} is set ({os.environ[PROFILE_VAR]}): using "
+                 "that profile; the run has no partition of its own")
+        return domain, None
+    partition = None if args.partition == "none" else args.partition or isolation.new_partition()
+    os.environ[PROFILE_VAR] = str(isolation.write_profile(workdir / "fastdds.xml", partition))
+    return domain, partition
+
+
+def run_all(args: argparse.Namespace, policies: Sequence[str], scenarios: dict[str, Scenario],
+            domain: int, workdir: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Every policy's run, one after the other, in one rclpy context on ``domain``."""
+    import rclpy
+    from rclpy.signals import SignalHandlerOptions
+    from rclpy.utilities import try_shutdown
+
+    # Our own handlers (STOP_SIGNALS) stop the run; rclpy's would shut the context down under
+    # the monitor first.
+    rclpy.init(args=[], domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    show = sys.stderr.isatty()
+    runs: dict[str, Any] = {}
+    timings: dict[str, Any] = {}
+    try:
+        for policy in policies:
+            runs[policy], timings[policy] = run_once(scenarios[policy], policy, args, domain,
+                                                     workdir, show)
+    finally:
+        try_shutdown()
+    return runs, timings
 
 
 def record_path(args: argparse.Namespace, policy: str) -> Path | None:
@@ -198,15 +327,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--duration", type=float, help="override time.t_end (s)")
     r.add_argument("--sensors", type=int, help="number of sensors")
     r.add_argument("--domain-id", type=int,
-                   help="ROS domain (default: a random one in 100..230, so that runs and "
-                   "other ROS graphs on the network do not see each other)")
+                   help="ROS domain (default: a random one in 100..230 that has no "
+                   "participant on this machine, so that runs and other ROS graphs do not "
+                   "see each other; with --domain-id the participants already there are "
+                   "logged)")
     r.add_argument("--discovery-range", choices=DISCOVERY_RANGES, default="LOCALHOST",
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of the nodes (default LOCALHOST: the "
                    "graph is invisible to other machines; SUBNET to watch it from another one; "
                    "ROS_STATIC_PEERS, if set, is passed on)")
+    r.add_argument("--partition", metavar="NAME|none",
+                   help="DDS partition of every topic of the run (default: a new random one "
+                   "per invocation, so a stray graph on the same domain cannot exchange a "
+                   "message with it); 'none' puts the run in the default partition, where "
+                   "plain ROS tools (ros2 topic echo, rviz, Foxglove) and external vehicles "
+                   "see it; a NAME lets tools given a profile with that partition join")
     r.add_argument("--json", action="store_true", help="print the JSON of hazard_core.study")
     r.add_argument("--log-dir", help="keep the nodes' logs here")
     r.add_argument("--plot", metavar="FILE.svg", help="also write mass and L2 error plots")
+    r.add_argument("--max-memory", metavar="SIZE",
+                   help="refuse a scenario whose estimated memory (all nodes) exceeds SIZE "
+                   "(8G, 512M, bytes; default half of this machine's RAM)")
     r.add_argument("--record", metavar="PATH", help="record every topic into the bag "
                    "directory PATH (PATH_binary and PATH_ternary with --policy both)")
     r.add_argument("--compression", choices=("none", "zstd", "lz4"), default="zstd",
@@ -220,6 +360,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"hazard run: error: --domain-id {args.domain_id}: allowed 0..232",
               file=sys.stderr)
         return EXIT_USAGE
+    if args.partition not in (None, "none"):
+        problem = isolation.partition_problem(args.partition)
+        if problem is None and os.environ.get(PROFILE_VAR):
+            problem = (f"{PROFILE_VAR} is set ({os.environ[PROFILE_VAR]}), and hazard run "
+                       "cannot add a partition to your profile; unset it, or use "
+                       "--partition none")
+        if problem:
+            print(f"hazard run: error: --partition {args.partition}: {problem}",
+                  file=sys.stderr)
+            return EXIT_USAGE
     policies = ("binary", "ternary") if args.policy == "both" else (args.policy,)
     for policy in policies:
         bag = record_path(args, policy)
@@ -228,45 +378,65 @@ def main(argv: Sequence[str] | None = None) -> int:
                   "a new bag directory", file=sys.stderr)
             return EXIT_USAGE
     try:
+        budget = memory_budget(args.max_memory)
+    except ValueError as exc:
+        print(f"hazard run: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if args.plot and (problem := plot_problem(args.plot)):
+        print(f"hazard run: error: {problem}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
         scenarios = {p: effective_scenario(args, p) for p in policies}
+        for scn in scenarios.values():
+            check_sampling(scn)  # the run monitor samples every 0.1 s
+            footprint.check(scn, footprint.estimate(scn).graph, budget, "the node graph")
     except HazardCoreError as exc:
         print(f"hazard run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    domain = args.domain_id if args.domain_id is not None else random.randint(100, 230)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = args.discovery_range
-    # Fast discovery for a graph that starts all at once, unless the user has a profile.
-    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE",
-                          str(resources.files("hazard_bringup") / "fastdds_discovery.xml"))
-    import rclpy
-
-    rclpy.init(args=[], domain_id=domain)
-    show = sys.stderr.isatty()
-    runs: dict[str, Any] = {}
-    timings: dict[str, Any] = {}
+    _stop_signal.clear()
+    previous = {sig: signal.signal(sig, _on_stop_signal) for sig in STOP_SIGNALS}
+    workdir = Path(tempfile.mkdtemp(prefix="hazard-run-"))
+    keep_workdir = False
+    user_profile = os.environ.get(PROFILE_VAR)
     try:
-        with tempfile.TemporaryDirectory(prefix="hazard-run-") as tmp:
-            for policy in policies:
-                runs[policy], timings[policy] = run_once(scenarios[policy], policy, args, domain,
-                                                         Path(tmp), show)
-    except (RunFailedError, GraphError) as exc:
-        print(f"hazard run: error: {exc}", file=sys.stderr)
-        return EXIT_FAILED
-    except KeyboardInterrupt:
-        print("\nhazard run: interrupted; nodes stopped", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        try:
+            domain, partition = isolate(args, workdir)
+            runs, timings = run_all(args, policies, scenarios, domain, workdir)
+        except (RunFailedError, GraphError, isolation.IsolationError) as exc:
+            keep_workdir = not args.log_dir  # it holds the nodes' logs the error names
+            _say(f"hazard run: error: {exc}")
+            return EXIT_FAILED
+    except (KeyboardInterrupt, StopRequested):
+        return _stopped()
+    except Exception:
+        if not _stop_signal:
+            raise
+        # The stop landed inside rclpy's C++ code, which turned it into another exception.
+        return _stopped()
     finally:
-        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if user_profile is None:  # ours pointed into workdir
+            os.environ.pop(PROFILE_VAR, None)
+        if not keep_workdir:
+            shutil.rmtree(workdir, ignore_errors=True)
     name = scenarios[policies[0]].name
-    if args.plot:
-        write_plot(args.plot, scenarios[policies[0]], runs)
     if args.json:
         print(json.dumps({"scenario": name, "runs": runs, "timing": timings}))
     else:
-        print(f"scenario: {name} (node graph, {args.mode}, ROS domain {domain})")
+        where = f"ROS domain {domain}" + (f", partition {partition}" if partition else "")
+        print(f"scenario: {name} (node graph, {args.mode}, {where})")
         print(event_table(runs))
         for policy, t in timings.items():
             print(f"{policy}: start-up {t['startup_s']:.2f} s, run {t['run_s']:.2f} s, "
                   f"median cycle {t['cycle_ms']:.2f} ms")
+    if args.plot:  # after the results are out: a failing write loses nothing
+        try:
+            write_plot(args.plot, scenarios[policies[0]], runs)
+        except OSError as exc:
+            print(f"hazard run: error: --plot {args.plot}: {' '.join(str(exc).split())}",
+                  file=sys.stderr)
+            return EXIT_FAILED
     return 0
 
 

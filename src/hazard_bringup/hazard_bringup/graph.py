@@ -4,16 +4,24 @@
 under the colcon/ament prefixes), starts it as its own process group on the given ROS domain,
 and reports the first one that exits while the run is supposed to be going. :meth:`stop`
 forwards SIGINT, waits, then escalates to SIGTERM and SIGKILL, so nothing is left behind.
+
+Nor may a child outlive ``hazard run`` when that is killed outright (SIGKILL, the OOM killer)
+and no ``finally`` runs: each child asks the kernel, before it execs, for SIGTERM when its
+parent dies (``prctl(PR_SET_PDEATHSIG)``, :func:`die_with_parent`). The nodes
+and the recorder stop cleanly on SIGTERM (the recorder finalizes its bag). The signal comes
+when the parent *thread* that forked the child ends, so :meth:`NodeGraph.start` must be called
+from a thread that lives as long as the run (``hazard run`` calls it from its main thread).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import signal
 import subprocess
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,8 +33,36 @@ NODES: tuple[tuple[str, str, str], ...] = (
 RECORDER: tuple[str, str, str] = ("recorder", "hazard_bag", "recorder")
 
 
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+PARENT_DEATH_SIGNAL = signal.SIGTERM
+"""What a child gets when ``hazard run`` dies: the nodes' and the recorder's clean stop."""
+
+
 class GraphError(RuntimeError):
     """A node could not be found or started, or died during the run."""
+
+
+def die_with_parent(sig: int = PARENT_DEATH_SIGNAL) -> Callable[[], None]:
+    """A ``preexec_fn`` for :class:`subprocess.Popen`: in the child, between fork and exec, ask
+    for ``sig`` when the parent dies (Linux ``PR_SET_PDEATHSIG``, kept across exec), then
+    close the race where the parent died before that request: a child that has already been
+    re-parented kills itself (SIGKILL: it has not exec'd yet, there is nothing to clean up, and
+    the parent's Python signal handlers are still installed in it).
+
+    libc's ``prctl`` is looked up here, in the parent, so the child only calls it (no dlopen
+    after fork in a process that has other threads)."""
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    prctl.argtypes = (ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong,
+                      ctypes.c_ulong)
+    prctl.restype = ctypes.c_int
+    parent = os.getpid()
+
+    def preexec() -> None:
+        prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+        if os.getppid() != parent:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+    return preexec
 
 
 def find_executable(package: str, executable: str) -> Path:
@@ -80,12 +116,14 @@ class NodeGraph:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.started_at = time.monotonic()
         paths = [(name, find_executable(pkg, exe)) for name, pkg, exe in self.nodes]
+        preexec = die_with_parent()
         for name, path in paths:
             log = self.log_dir / f"{name}.log"
             cmd = [str(path), "--ros-args", *self.params.get(name, ())]
             with open(log, "wb") as fh:
                 popen = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=self.env,
-                                         stdin=subprocess.DEVNULL, start_new_session=True)
+                                         stdin=subprocess.DEVNULL, start_new_session=True,
+                                         preexec_fn=preexec)
             self.procs.append(NodeProcess(name, popen, log))
 
     def failed(self) -> NodeProcess | None:

@@ -4,8 +4,13 @@
 them into a frozen Scenario and node settings (:mod:`hazard_msgs_py.params`), then declares
 every parameter with its descriptor so ``ros2 param list/describe`` show the whole problem.
 :func:`run` is the ros2/demos main: init, build, spin, KeyboardInterrupt and
-ExternalShutdownException end it quietly, and the node is always destroyed. A configuration
-error ends the process with one line on stderr and exit code 2, never a traceback.
+ExternalShutdownException end it quietly, and the node is always destroyed. SIGTERM (what
+``hazard run`` escalates to, and what a child of ``hazard run`` gets when it dies) is a clean
+stop too: rclpy's handler shuts the context down, the spin ends with no further callback (so
+nothing new is published), exit code 0; should that stop hang, the process is ended
+:data:`TERM_GRACE_S` s later all the same (SIGALRM, whose default action terminates). A
+configuration error ends the process with one line on stderr and exit code 2, never a
+traceback.
 :class:`RejectionReporter` is how a node drops a bad input message: counted per reason,
 logged (throttled) and published as the node's own status on ``/diagnostics``.
 """
@@ -41,7 +46,7 @@ from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.utilities import ok, try_shutdown
 
-from hazard_core.errors import HazardCoreError
+from hazard_core.errors import HazardCoreError, ScenarioError
 from hazard_core.scenario import Scenario
 from hazard_msgs_py import qos
 from hazard_msgs_py.exceptions import HazardMsgsError
@@ -165,6 +170,11 @@ class RejectionReporter:
             self._publish()
             self._timer.reset()  # type: ignore[no-untyped-call]
 
+    def report_peers(self, lines: Sequence[str]) -> None:
+        """Publish the node's current unexpected publishers (hazard_msgs_py.peers) at once."""
+        self.counter.set_peers(lines)
+        self._publish()
+
     def _publish(self) -> None:
         self._pub.publish(self.counter.status(max(self._stamp_ns(), 0)))
 
@@ -228,6 +238,19 @@ def _on_sigint(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+TERM_GRACE_S = 2.0
+"""Seconds a node has, after SIGTERM, to stop cleanly before the kernel ends it."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    """Python's side of SIGTERM (rclpy's own handler, chained before it, has already shut the
+    context down, which ends the spin): remember the stop and arm a kernel timer whose
+    SIGALRM ends the process in :data:`TERM_GRACE_S` s if the clean stop hangs. The timer
+    is armed here, early, because the spin is where a node spends its time."""
+    _interrupted.set()
+    signal.setitimer(signal.ITIMER_REAL, TERM_GRACE_S)
+
+
 @contextlib.contextmanager
 def _sigint_deferred() -> Iterator[None]:
     """Hold SIGINT back for the block; a SIGINT that came meanwhile is delivered at its end."""
@@ -249,7 +272,9 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
                       file=sys.stderr)
                 return EXIT_CONFIG
     _interrupted.clear()
+    parent = os.getppid()
     signal.signal(signal.SIGINT, _on_sigint)  # rclpy.init chains its own handler to this one
+    signal.signal(signal.SIGTERM, _on_sigterm)  # ... and to this one
     failure: Exception | None = None
     with _stderr_captured() as rcl_output:  # rcl logs its own "[ERROR] ..." line first
         try:
@@ -261,6 +286,9 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
         print(f"{name}: error: cannot start: {_first_line(failure)}", file=sys.stderr)
         return EXIT_CONFIG
     sys.stderr.write(said)  # nothing went wrong: pass on whatever rcl said
+    if _interrupted.is_set():  # stopped before rclpy's handlers were in place
+        try_shutdown()
+        return 0
     node: Node | None = None
     code = 0
     try:
@@ -275,10 +303,12 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
             raise ConfigError(_first_line(exc)) from None
         executor.add_node(node)
         executor.spin()
-    except ConfigError as exc:
+    except (ConfigError, ScenarioError) as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         code = EXIT_CONFIG
-    except NodeFailedError as exc:
+    except (NodeFailedError, HazardCoreError) as exc:
+        # HazardCoreError here is a run-time failure of the model (a non-finite state, a
+        # covariance that lost definiteness), each naming its step: one line, exit 1
         print(f"{name}: error: {exc}", file=sys.stderr)
         code = EXIT_FAILURE
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -294,4 +324,11 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
         if node is not None:
             node.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown()
+    if _interrupted.is_set() and os.getppid() != parent:
+        # An orphan stopped by its parent's death (PR_SET_PDEATHSIG): node and context are
+        # shut down; skip the interpreter's teardown (0.3-0.9 s here, mostly Fast DDS
+        # freeing its participant) so that it is gone at once.
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
     return code
