@@ -17,7 +17,7 @@ import csv
 import os
 import shutil
 import struct
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -114,9 +114,17 @@ SYNTHETIC_MODES = {"s0": ["sensitive", "sensitive", "averse", "averse", "averse"
 
 
 def write_synthetic_bag(directory: Path, rng: np.random.Generator,
-                        policy: str = "binary") -> SyntheticRun:
+                        policy: str = "binary", compression: str = "none",
+                        chunk_size: int = 1 << 20, start_step: int = 0,
+                        undecodable: Sequence[tuple[str, int]] = (),
+                        log_time_jump_ns: int = 0) -> SyntheticRun:
     """A hazard bag of SYNTHETIC_STEPS stamps with random full-precision values; see module
-    docstring. ``directory`` must not exist."""
+    docstring. ``directory`` must not exist.
+
+    ``start_step``: the stamps are k dt for k = start_step..start_step + SYNTHETIC_STEPS - 1
+    (a recorder that joined late); ``undecodable``: (topic, step) pairs whose message is
+    written cut to 6 bytes, so it does not deserialize; ``log_time_jump_ns``: added to the
+    log time of the last step's messages (an absurd log time)."""
     from rclpy.serialization import serialize_message
 
     from hazard_bag.writer import PROJECT_KEY, BagWriter
@@ -133,7 +141,8 @@ def write_synthetic_bag(directory: Path, rng: np.random.Generator,
     sensors = [s.name for s in scn.sensors]
     steps, dt_ns = SYNTHETIC_STEPS, codecs.ns_from_seconds(scn.time.dt)
     x_nodes, y_nodes = np.linspace(0.0, 1.0, 5), np.linspace(0.0, 1.0, 3)
-    run = SyntheticRun(directory, scn.time.dt, [k * dt_ns / 1e9 for k in range(steps)], sensors,
+    run = SyntheticRun(directory, scn.time.dt,
+                       [(k + start_step) * dt_ns / 1e9 for k in range(steps)], sensors,
                        x_nodes, y_nodes,
                        fields={t: rng.normal(size=(steps, 5, 3)) for t in
                                (Topics.PLANT_FIELD, Topics.OBSERVER_ESTIMATE,
@@ -151,16 +160,22 @@ def write_synthetic_bag(directory: Path, rng: np.random.Generator,
               f"{PROJECT_KEY}.scenario": yaml.safe_dump(scn.to_dict(), sort_keys=False),
               f"{PROJECT_KEY}.policy": policy}
     types = Topics.graph(sensors)
-    with BagWriter(directory, custom_data=custom) as bag:
+    cut = set(undecodable)
+    with BagWriter(directory, compression=compression, chunk_size=chunk_size,
+                   custom_data=custom) as bag:
         for topic, type_name in types.items():
             bag.add_topic(topic, type_name, [])
 
         def put(topic: str, msg: Any, k: int) -> None:
-            bag.write(topic, serialize_message(msg), 1_700_000_000_000_000_000 + k * 1000)
+            data = serialize_message(msg)
+            if (topic, k) in cut:
+                data = data[:6]
+            jump = log_time_jump_ns if k == steps - 1 else 0
+            bag.write(topic, data, 1_700_000_000_000_000_000 + k * 1000 + jump)
 
         g = scn.guidance
         for k in range(steps):
-            stamp = k * dt_ns
+            stamp = (k + start_step) * dt_ns
             put(Topics.CLOCK, codecs.encode_clock(stamp), k)
             for topic, values in run.fields.items():
                 put(topic, codecs.encode_field(x_nodes, y_nodes, values[k], stamp), k)
@@ -170,7 +185,8 @@ def write_synthetic_bag(directory: Path, rng: np.random.Generator,
                 mode = run.mode[s][k]
                 events: tuple[tuple[float, str, float], ...] = ()
                 if k and mode != run.mode[s][k - 1]:  # located inside the step (k-1, k]
-                    ev = ((k - 1) * scn.time.dt + float(rng.uniform(0, scn.time.dt)), mode,
+                    ev = ((k + start_step - 1) * scn.time.dt
+                          + float(rng.uniform(0, scn.time.dt)), mode,
                           run.mass[s][k - 1])
                     events = (ev,)
                     run.events[s].append(ev)
@@ -204,3 +220,141 @@ def write_foreign_mcap(path: Path, profile: str = "ros2") -> Path:
                            data=serialize_message(String(data="hello")))
         writer.finish()  # type: ignore[no-untyped-call]
     return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Hand-made MCAP files: compression bombs, damaged bytes
+# ---------------------------------------------------------------------------------------------
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+
+
+def mcap_record(opcode: int, body: bytes) -> bytes:
+    """One MCAP record: opcode, u64 length, body."""
+    return struct.pack("<BQ", opcode, len(body)) + body
+
+
+def _s(text: str) -> bytes:
+    raw = text.encode()
+    return struct.pack("<I", len(raw)) + raw
+
+
+def message_record(channel: int, log_time: int, data: bytes, sequence: int = 0) -> bytes:
+    return mcap_record(0x05, struct.pack("<HIQQ", channel, sequence, log_time, log_time)
+                       + data)
+
+
+def chunk_record(records: bytes, compression: str = "", declared: int | None = None,
+                 payload: bytes | None = None, start: int = 0, end: int = 0) -> bytes:
+    """A Chunk record holding ``records`` (CRC of them), compressed with ``compression``;
+    ``payload`` replaces the compressed bytes and ``declared`` the declared uncompressed size
+    (for bombs)."""
+    import zlib
+
+    if payload is None:
+        if compression == "zstd":
+            import zstandard
+
+            payload = zstandard.ZstdCompressor().compress(records)
+        elif compression == "lz4":
+            import lz4.frame
+
+            payload = lz4.frame.compress(records)
+        else:
+            payload = records
+    size = len(records) if declared is None else declared
+    body = (struct.pack("<QQQI", start, end, size, zlib.crc32(records)) + _s(compression)
+            + struct.pack("<Q", len(payload)) + payload)
+    return mcap_record(0x06, body)
+
+
+def clock_cdr(stamp_ns: int) -> bytes:
+    """A CDR rosgraph_msgs/msg/Clock (little endian)."""
+    return b"\x00\x01\x00\x00" + struct.pack("<iI", stamp_ns // 1_000_000_000,
+                                             stamp_ns % 1_000_000_000)
+
+
+def raw_clock_bag(path: Path, chunks: Sequence[bytes]) -> Path:
+    """A ROS 2 MCAP file with the Clock schema and a /clock channel in the data section,
+    then ``chunks`` (records), DataEnd, Footer without a summary."""
+    from hazard_bag.definitions import full_definition
+
+    schema = mcap_record(0x03, struct.pack("<H", 1) + _s(CLOCK_TYPE) + _s("ros2msg")
+                         + struct.pack("<I", len(full_definition(CLOCK_TYPE)))
+                         + full_definition(CLOCK_TYPE).encode())
+    channel = mcap_record(0x04, struct.pack("<HH", 1, 1) + _s("/clock") + _s("cdr")
+                          + struct.pack("<I", 0))
+    data = (MCAP_MAGIC + mcap_record(0x01, _s("ros2") + _s("test")) + schema + channel
+            + b"".join(chunks) + mcap_record(0x0F, struct.pack("<I", 0))
+            + mcap_record(0x02, struct.pack("<QQI", 0, 0, 0)) + MCAP_MAGIC)
+    path.write_bytes(data)
+    return path
+
+
+def zstd_rle_frame(size: int, content_size: bool = True) -> bytes:
+    """A zstd frame that decompresses to ``size`` zero bytes, made of RLE blocks (4 bytes per
+    128 KiB: a 2.2 GB frame is 67 kB), built by hand in no time; ``content_size``: whether
+    the frame header declares the size."""
+    block = 1 << 17
+    head = struct.pack("<I", 0xFD2FB528)
+    if content_size:
+        head += bytes([0xC0, 17 - 10 << 3]) + struct.pack("<Q", size)  # FCS 8 bytes, window
+    else:
+        head += bytes([0x00, 17 - 10 << 3])
+    out = [head]
+    left = size
+    while left > 0:
+        n = min(block, left)
+        left -= n
+        last = 1 if left == 0 else 0
+        out.append((last | (1 << 1) | (n << 3)).to_bytes(3, "little") + b"\x00")
+    return b"".join(out)
+
+
+def bomb_bag(path: Path, compression: str, declared: int, actual: int) -> tuple[Path, list[int]]:
+    """A ROS 2 bag: a good chunk (/clock at 1 s), a bomb chunk that declares ``declared``
+    uncompressed bytes and decompresses to ``actual`` zero bytes, a good chunk (/clock at
+    2 s). Returns the file and the stamps (ns) of the good messages."""
+    if compression == "zstd":
+        payload = zstd_rle_frame(actual)
+    else:
+        import lz4.frame
+
+        payload = lz4.frame.compress(bytes(actual))
+    good = [chunk_record(message_record(1, s, clock_cdr(s)), "zstd", start=s, end=s)
+            for s in (1_000_000_000, 2_000_000_000)]
+    bomb = chunk_record(b"", compression, declared=declared, payload=payload)
+    return raw_clock_bag(path, [good[0], bomb, good[1]]), [1_000_000_000, 2_000_000_000]
+
+
+def flip(path: Path, offset: int, mask: int = 0x01) -> Path:
+    """XOR the byte at ``offset`` of file ``path`` with ``mask`` (in place)."""
+    with open(path, "r+b") as fh:
+        fh.seek(offset)
+        b = fh.read(1)
+        fh.seek(offset)
+        fh.write(bytes([b[0] ^ mask]))
+    return path
+
+
+def peak_rss_of(args: Sequence[str], env: dict[str, str] | None = None,
+                timeout: float = 120.0) -> tuple[int, str, int]:
+    """Run ``hazard_bag.cli.main(args)`` in a fresh interpreter; (exit code, stderr, peak
+    RSS in bytes of that process, from getrusage)."""
+    import subprocess
+    import sys
+
+    code = ("import resource, sys\n"
+            "from hazard_bag.cli import main\n"
+            "try:\n"
+            "    rc = main(sys.argv[1:])\n"
+            "finally:\n"
+            "    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+            "    sys.stdout.write(f'\\nPEAK_RSS_KB={kb}\\n')\n"
+            "sys.exit(rc)\n")
+    proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
+                          timeout=timeout, env=env)
+    kb = next(int(line.split("=")[1]) for line in proc.stdout.splitlines()
+              if line.startswith("PEAK_RSS_KB="))
+    return proc.returncode, proc.stderr, kb * 1024

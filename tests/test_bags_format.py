@@ -245,7 +245,7 @@ def test_truncated_file_recovers_the_messages_before_the_damage(bag_dir: Path,
     assert bag.is_ours  # the project metadata comes first in the file
 
 
-def test_corrupted_chunk_stops_at_the_damage(bag_dir: Path, tmp_path: Path) -> None:
+def test_corrupted_chunk_costs_only_its_own_messages(bag_dir: Path, tmp_path: Path) -> None:
     from hazard_bag.reader import open_bag
 
     src = bag_dir / "run_0.mcap"
@@ -257,12 +257,14 @@ def test_corrupted_chunk_stops_at_the_damage(bag_dir: Path, tmp_path: Path) -> N
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(bytes(data))
     bag = open_bag(bad)
-    assert bag.damage is not None and "crc" in bag.damage.lower()
-    intact = list(open_bag(src).messages())
-    before = [m for m in intact if m.log_time_ns < victim.message_start_time]
-    assert len(before) > 0
-    assert bag.recovered == len(before)
-    assert [m.data for m in bag.messages()] == [m.data for m in before]
+    assert bag.damage is not None and "chunk skipped" in bag.damage and bag.bad_chunks == 1
+    intact = list(open_bag(src).messages())  # log times are distinct: they place the chunk
+    inside = [m for m in intact
+              if victim.message_start_time <= m.log_time_ns <= victim.message_end_time]
+    kept = [m for m in intact if m not in inside]
+    assert len(inside) > 0 and len(kept) > len(intact) // 2
+    assert bag.recovered == len(kept)
+    assert [m.data for m in bag.messages()] == [m.data for m in kept]
 
 
 def test_a_bag_of_another_profile_is_foreign(tmp_path: Path) -> None:

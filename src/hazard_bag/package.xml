@@ -14,7 +14,10 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- and the PyPI package mcap (pinned in requirements.txt; no rosdep key) -->
+  <!-- The PyPI package mcap (with zstandard and lz4) has no rosdep key of its own; rosdep's
+       mcap-ros2-support key (a pip key, rosdistro rosdep/python.yaml) installs it as its
+       dependency. requirements.txt pins both. -->
+  <exec_depend>mcap-ros2-support</exec_depend>
   <test_depend>python3-pytest</test_depend>
   <export>
     <build_type>ament_python</build_type>

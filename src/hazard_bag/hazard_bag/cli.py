@@ -2,25 +2,34 @@
 
     hazard bag info PATH                         topics, types, counts, duration, rates
     hazard bag play PATH [--rate R] [--topics T ...] [--start-offset S] [--loop]
+                         [--max-gap S]
     hazard bag export PATH --to csv|npz [--out DIR]
     hazard report BAG [BAG ...] [--out DIR]      PNG figures and report.md
 
 PATH is a bag directory (metadata.yaml + .mcap) or an .mcap file. Exit codes: 0 done;
-1 the bag cannot be used (the message names the file and the problem); 2 bad arguments;
-130 interrupted.
+1 the bag cannot be used, or an output cannot be written (one line names the file and the
+problem); 2 bad arguments (one line names the option and the allowed values); 130
+interrupted (SIGINT; ``bag play`` exits 0, as Ctrl-C is how ``--loop`` ends); 143 terminated
+(SIGTERM, ``bag play``).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from collections.abc import Sequence
 
-from hazard_bag.errors import BagError
-from hazard_bag.reader import Bag, open_bag
+from hazard_bag.errors import BagError, Terminated
+from hazard_bag.reader import Bag, late_text, open_bag
 
-EXIT_BAG, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
+EXIT_BAG, EXIT_USAGE, EXIT_INTERRUPTED, EXIT_TERMINATED = 1, 2, 130, 143
+RATE_RANGE = (1e-3, 1e3)
+"""Allowed ``--rate`` (playback speed factor), inclusive."""
+MAX_GAP_RANGE = (1e-3, 3600.0)
+"""Allowed ``--max-gap`` (s), inclusive."""
+WAIT_TIMEOUT_MAX = 86400.0
 
 
 def info_text(bag: Bag) -> str:
@@ -30,7 +39,12 @@ def info_text(bag: Bag) -> str:
              f"Duration:     {dur:.3f} s (wall clock of the recording)",
              f"Messages:     {bag.message_count}"]
     if bag.damage:
-        lines.append(f"Damaged:      {bag.damage}; {bag.recovered} messages recovered")
+        lines.append(f"Damaged:      {bag.damage}; {bag.recovered} messages recovered"
+                     + (f" ({bag.bad_chunks} chunk(s) skipped)" if bag.bad_chunks else ""))
+    if bag.metadata_problem:
+        lines.append(f"Metadata:     {bag.metadata_problem}")
+    if bag.late_s > 0:
+        lines.append(f"Late start:   {late_text(bag)}")
     scenario = bag.custom.get("hazard_guidance.scenario")
     if bag.is_ours:
         policy = bag.custom.get("hazard_guidance.policy", "?")
@@ -98,11 +112,15 @@ def parser() -> argparse.ArgumentParser:
     info.set_defaults(func=_info)
     play = verbs.add_parser("play", help="publish the bag's messages with their timing")
     play.add_argument("path")
-    play.add_argument("--rate", type=float, default=1.0, help="playback speed factor")
+    play.add_argument("--rate", type=float, default=1.0,
+                      help=f"playback speed factor, {RATE_RANGE[0]:g} to {RATE_RANGE[1]:g}")
     play.add_argument("--topics", nargs="+", metavar="TOPIC", help="only these topics")
     play.add_argument("--start-offset", type=float, default=0.0, metavar="S",
                       help="skip the first S seconds of the bag")
     play.add_argument("--loop", action="store_true", help="play again and again until Ctrl-C")
+    play.add_argument("--max-gap", type=float, default=5.0, metavar="S",
+                      help="longest wait between two messages, s of playback (longer recorded "
+                      "gaps are cut to it, and logged); default 5")
     play.add_argument("--wait-for-subscribers", nargs="+", default=[], metavar="N|TOPIC=N",
                       help="before playing, wait until every played topic has N subscribers "
                       "(TOPIC=N: that topic N)")
@@ -122,20 +140,40 @@ def parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _in_range(value: float, low: float, high: float) -> bool:
+    return math.isfinite(value) and low <= value <= high
+
+
+def _play_usage(args: argparse.Namespace) -> str | None:
+    """The usage error of ``bag play``'s options, or None."""
+    if not _in_range(args.rate, *RATE_RANGE):
+        return f"--rate {args.rate:g}: allowed {RATE_RANGE[0]:g} to {RATE_RANGE[1]:g}"
+    if not _in_range(args.max_gap, *MAX_GAP_RANGE):
+        return (f"--max-gap {args.max_gap:g}: allowed {MAX_GAP_RANGE[0]:g} to "
+                f"{MAX_GAP_RANGE[1]:g} s")
+    if not _in_range(args.start_offset, 0.0, 1e12):
+        return f"--start-offset {args.start_offset:g}: allowed 0 to 1e12 s"
+    if not _in_range(args.wait_timeout, 0.0, WAIT_TIMEOUT_MAX):
+        return f"--wait-timeout {args.wait_timeout:g}: allowed 0 to {WAIT_TIMEOUT_MAX:g} s"
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        return f"--domain-id {args.domain_id}: allowed 0 to 232"
+    if args.domain_id is None:
+        env = os.environ.get("ROS_DOMAIN_ID", "").strip()
+        if env and not (env.isdigit() and int(env) <= 232):
+            return f"ROS_DOMAIN_ID={env[:20]!r}: allowed 0 to 232 (or --domain-id)"
+    try:
+        args.wait_for_subscribers = subscriber_counts(args.wait_for_subscribers)
+    except ValueError as exc:
+        return f"--wait-for-subscribers {exc}"
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parser().parse_args(argv)
     if args.command == "bag" and args.verb == "play":
-        if not (args.rate > 0 and math.isfinite(args.rate)):
-            print(f"hazard bag play: error: --rate {args.rate}: allowed > 0", file=sys.stderr)
-            return EXIT_USAGE
-        if not (args.start_offset >= 0 and math.isfinite(args.start_offset)):
-            print(f"hazard bag play: error: --start-offset {args.start_offset}: allowed >= 0",
-                  file=sys.stderr)
-            return EXIT_USAGE
-        try:
-            args.wait_for_subscribers = subscriber_counts(args.wait_for_subscribers)
-        except ValueError as exc:
-            print(f"hazard bag play: error: --wait-for-subscribers {exc}", file=sys.stderr)
+        usage = _play_usage(args)
+        if usage:
+            print(f"hazard bag play: error: {usage}", file=sys.stderr)
             return EXIT_USAGE
     name = "hazard " + (f"bag {args.verb}" if args.command == "bag" else args.command)
     try:
@@ -144,9 +182,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BagError as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         return EXIT_BAG
+    except OSError as exc:  # an output that cannot be written (full disk, permission...)
+        where = exc.filename if exc.filename is not None else "output"
+        print(f"{name}: error: {where}: cannot write: {exc.strerror or exc}", file=sys.stderr)
+        return EXIT_BAG
+    except MemoryError:
+        print(f"{name}: error: out of memory", file=sys.stderr)
+        return EXIT_BAG
     except KeyboardInterrupt:
         print(f"\n{name}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except Terminated:
+        print(f"{name}: terminated", file=sys.stderr)
+        return EXIT_TERMINATED
 
 
 if __name__ == "__main__":

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["BagCorruptError", "BagError", "BagNotFoundError", "ForeignBagError",
-           "UnknownSchemaError"]
+__all__ = ["BagCorruptError", "BagError", "BagNotFoundError", "BagWriteError", "ForeignBagError",
+           "Terminated", "UnknownSchemaError"]
 
 
 class BagError(Exception):
@@ -43,3 +43,19 @@ class ForeignBagError(BagError):
     def __init__(self, path: Path | str, problem: str) -> None:
         self.path = Path(path)
         super().__init__(f"{path}: {problem}")
+
+
+class BagWriteError(BagError):
+    """A bag (or a file written from one) cannot be written: a full disk, a lost mount, a
+    file size limit, no permission."""
+
+    def __init__(self, path: Path | str, exc: OSError) -> None:
+        self.path = Path(path)
+        self.errno = exc.errno
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        super().__init__(f"{path}: cannot write: {reason}"
+                         + (f" (errno {exc.errno})" if exc.errno else ""))
+
+
+class Terminated(Exception):  # noqa: N818 (a signal, not an error)
+    """Raised by a SIGTERM handler of a bag command, wherever the command is; exit 143."""

@@ -31,7 +31,8 @@ The NPZ archive ``<bag name>.npz`` holds ``scenario_yaml``, ``policy``, ``bag``,
 ``fields/<name>/t`` (T,), ``x_nodes`` (nx,), ``y_nodes`` (ny,), ``values`` (T, ny, nx) with
 ``values[k, j, i]`` at (x_nodes[i], y_nodes[j]). ``np.load`` reads it without pickles.
 
-A damaged bag (:attr:`~hazard_bag.reader.Bag.damage`) exports what was recovered, and a
+A damaged bag (:attr:`~hazard_bag.reader.Bag.damage`: a truncated file, skipped chunks,
+messages that do not decode, a recorder that joined late) exports what was recovered, and a
 ``damaged.txt`` note saying why and how much is written beside the data (its path is returned
 with the others). A bag not recorded from the hazard graph raises ForeignBagError.
 """
@@ -43,7 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
-from hazard_bag.reader import Bag
+from hazard_bag.errors import BagError
+from hazard_bag.reader import Bag, late_text
 from hazard_bag.series import FieldSeries, RunSeries, load_run
 from hazard_bag.writer import PROJECT_KEY
 from hazard_core.arraytypes import FloatArray
@@ -123,6 +125,8 @@ def _damage_note(run: RunSeries) -> str:
         lines.append(f"{bag.file}: the file is damaged: {bag.damage}.")
         lines.append(f"{bag.recovered} messages were recovered (read in file order up to the "
                      f"damage); the series end at t = {end:.3f} s (sim time).")
+    if bag.late_s > 0:
+        lines.append(f"{bag.file}: {late_text(bag)}.")
     for topic, n in sorted(run.bad.items()):
         lines.append(f"{topic}: {n} messages did not decode and are left out.")
     return "\n".join(lines) + "\n" if lines else ""
@@ -223,8 +227,8 @@ def write_npz(run: RunSeries, path: Path) -> Path:
     }
     for name, s in run.sensors.items():
         if name in _RESERVED:
-            raise ValueError(f"sensor name {name!r} is an NPZ group name ({', '.join(_RESERVED)})"
-                             "; export it as csv")
+            raise BagError(f"{bag.file}: sensor name {name!r} is an NPZ group name "
+                           f"({', '.join(_RESERVED)}); export it as csv")
         arrays.update({
             f"{name}/t": s.t, f"{name}/mass": s.mass, f"{name}/mode": _strings(s.mode),
             f"{name}/m_thresh": np.array(s.m_thresh), f"{name}/m_max": np.array(s.m_max),

@@ -2,12 +2,14 @@
 with recorded timing, as ``ros2 bag play`` does.
 
     hazard bag play PATH [--rate R] [--topics T ...] [--start-offset S] [--loop]
-                         [--wait-for-subscribers N|TOPIC=N ... [--wait-timeout S]]
+                         [--max-gap S] [--wait-for-subscribers N|TOPIC=N ... [--wait-timeout S]]
                          [--domain-id D]
     ros2 run hazard_bag player PATH [same options]
 
 Messages go out serialized, exactly as recorded, each at its log time (relative to the first
-played one, minus ``--start-offset``) divided by ``--rate``. ``/clock`` is always played when
+played one, minus ``--start-offset``) divided by ``--rate``; a wait between two messages
+longer than ``--max-gap`` s (default 5) is cut to it, and the cuts are logged, so a damaged
+or odd log time (+1e18 ns) does not stall playback. ``/clock`` is always played when
 the bag has it (even with ``--topics``), so ``use_sim_time`` nodes follow the bag's sim time.
 Each topic is offered with its recorded reliability and durability (rosbag2's rule) and
 KEEP_LAST depth = its message count (at most 1000), so a TRANSIENT_LOCAL subscriber that
@@ -15,23 +17,29 @@ joins late still gets what was played. ``--wait-for-subscribers N`` holds the st
 every played topic has N matched subscriptions (a replay into freshly started nodes);
 ``TOPIC=N`` asks N of one topic.
 At the end the player waits (up to 5 s) for reliable subscribers to acknowledge everything.
+SIGINT (Ctrl-C, how a ``--loop`` ends) stops it with exit 0; SIGTERM stops it at once,
+mid-wait, with exit 143.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import signal
 import sys
 import time
 from collections.abc import Sequence
+from types import FrameType
 from typing import Any
 
-from hazard_bag.errors import BagError
+from hazard_bag.errors import BagError, Terminated
 from hazard_bag.profiles import offer_for_playback
 from hazard_bag.reader import Bag, BagMessage, message_class, open_bag
 
 CLOCK = "/clock"
 MAX_DEPTH = 1000
+EXIT_TERMINATED = 143
 
 
 def played_topics(bag: Bag, topics: Sequence[str] | None) -> list[str]:
@@ -48,37 +56,71 @@ def played_topics(bag: Bag, topics: Sequence[str] | None) -> list[str]:
     return chosen
 
 
-def schedule(messages: Sequence[BagMessage], start_offset_s: float,
-             rate: float) -> list[tuple[float, BagMessage]]:
+def schedule(messages: Sequence[BagMessage], start_offset_s: float, rate: float,
+             max_gap_s: float = math.inf
+             ) -> tuple[list[tuple[float, BagMessage]], list[float]]:
     """(seconds after the start of playback, message) for the messages at or after
-    ``start_offset_s`` into the bag, in recorded order."""
+    ``start_offset_s`` into the bag, in recorded order, and the playback gaps (s) that were
+    cut to ``max_gap_s``. A message logged before the previous one goes out right after it."""
     if not messages:
-        return []
+        return [], []
     t0 = messages[0].log_time_ns + round(start_offset_s * 1e9)
-    return [((m.log_time_ns - t0) / 1e9 / rate, m) for m in messages if m.log_time_ns >= t0]
+    plan: list[tuple[float, BagMessage]] = []
+    cut: list[float] = []
+    due, prev = 0.0, None
+    for m in messages:
+        if m.log_time_ns < t0:
+            continue
+        if prev is not None:
+            gap = max(0, m.log_time_ns - prev) / 1e9 / rate
+            if gap > max_gap_s:
+                cut.append(gap)
+                gap = max_gap_s
+            due += gap
+        else:
+            due = (m.log_time_ns - t0) / 1e9 / rate
+            if due > max_gap_s:
+                cut.append(due)
+                due = max_gap_s
+        prev = max(prev, m.log_time_ns) if prev is not None else m.log_time_ns
+        plan.append((due, m))
+    return plan, cut
 
 
 def play(args: argparse.Namespace) -> int:
     """Run the player with the options of ``hazard bag play`` (see the module docstring)."""
+    def on_term(signum: int, frame: FrameType | None) -> None:
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, on_term)  # from here on SIGTERM is exit 143
+    try:
+        return _play(args)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _play(args: argparse.Namespace) -> int:
     import rclpy
     from rclpy.duration import Duration
     from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
     from rclpy.utilities import try_shutdown
 
     bag = open_bag(args.path)
     topics = played_topics(bag, args.topics)
     classes = {t: message_class(bag.file, t, bag.topics[t].type) for t in topics}
     messages = list(bag.messages(topics))
-    plan = schedule(messages, args.start_offset, args.rate)
+    plan, cut = schedule(messages, args.start_offset, args.rate, args.max_gap)
     if not plan:
         raise BagError(f"{bag.file}: nothing to play after --start-offset {args.start_offset} "
                        f"s (the bag lasts {bag.duration_s:.3f} s)")
     domain = args.domain_id if args.domain_id is not None else int(
-        os.environ.get("ROS_DOMAIN_ID", "0") or 0)
-    rclpy.init(args=[], domain_id=domain)
-    node = Node("player")
-    log = node.get_logger()
+        os.environ.get("ROS_DOMAIN_ID", "0").strip() or 0)
+    rclpy.init(args=[], domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    node: Any = None
     try:
+        node = Node("player")
+        log = node.get_logger()
         pubs: dict[str, Any] = {}
         for t in topics:
             depth = max(1, min(MAX_DEPTH, bag.topics[t].count))
@@ -86,7 +128,7 @@ def play(args: argparse.Namespace) -> int:
                                             offer_for_playback(bag.topics[t].profiles, depth))
         if bag.damage:
             log.warning(f"player: {bag.file} is damaged ({bag.damage}); playing the "
-                        f"{bag.recovered} messages before the damage")
+                        f"{bag.recovered} recovered messages")
         wanted = {t: args.wait_for_subscribers.get(t, args.wait_for_subscribers.get("", 0))
                   for t in pubs}
         unknown = [t for t in args.wait_for_subscribers if t and t not in pubs]
@@ -98,6 +140,9 @@ def play(args: argparse.Namespace) -> int:
             return 1
         log.info(f"player: {len(plan)} messages on {len(topics)} topics from {bag.file} "
                  f"at rate {args.rate:g}")
+        if cut:
+            log.warning(f"player: --max-gap {args.max_gap:g} s applied to {len(cut)} gap(s) "
+                        f"between messages (the longest {max(cut):.6g} s of playback)")
         while True:
             start = time.monotonic()
             for due, m in plan:
@@ -114,10 +159,16 @@ def play(args: argparse.Namespace) -> int:
         log.info(f"player: done ({len(plan)} messages)")
         return 0
     except KeyboardInterrupt:  # Ctrl-C is how a --loop ends: a normal stop
-        log.info("player: stopped")
+        if node is not None:
+            node.get_logger().info("player: stopped")
         return 0
+    except Terminated:
+        if node is not None:
+            node.get_logger().info("player: terminated (SIGTERM)")
+        return EXIT_TERMINATED
     finally:
-        node.destroy_node()
+        if node is not None:
+            node.destroy_node()
         try_shutdown()
 
 

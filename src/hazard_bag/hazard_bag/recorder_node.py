@@ -14,6 +14,14 @@ except ``/rosout`` and ``/parameter_events``.
 
 SIGINT (Ctrl-C) or SIGTERM: the recorder takes what is still queued until the graph has been
 quiet for ``drain`` s, then finalizes the bag (summary, metadata.yaml) and exits 0.
+
+The bag says when the recorder joined: its first sim-time stamp (the first ``/clock`` it
+recorded; without ``/clock``, the earliest header stamp of the topics' first messages) and the
+first stamp of each topic (a TRANSIENT_LOCAL topic's history can reach back before the
+recorder joined) are stored at finish (``hazard_guidance.recording``), and readers compare
+them with the run's start, t = 0. A bag that cannot be written (a full disk, a file size
+limit) ends the recorder with one line naming the file and exit 1; what reached the disk stays
+readable up to its last chunk.
 """
 
 from __future__ import annotations
@@ -35,15 +43,16 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import ok, try_shutdown
 
-from hazard_bag.errors import BagError
+from hazard_bag.errors import BagError, BagWriteError
 from hazard_bag.profiles import profile_dict
-from hazard_bag.reader import message_class
-from hazard_bag.writer import COMPRESSIONS, PROJECT_KEY, BagWriter
+from hazard_bag.reader import CLOCK, clock_stamp, message_class
+from hazard_bag.writer import COMPRESSIONS, MAX_CHUNK_SIZE, PROJECT_KEY, BagWriter
 from hazard_msgs_py import qos
 from hazard_msgs_py.names import Topics
 from hazard_msgs_py.runtime import ConfigError, quiet_sub
 
 EXIT_CONFIG = 2
+EXIT_WRITE = 1
 SKIPPED = ("/rosout", "/parameter_events")
 READER_DEPTH = 10000
 POLL_S = 0.005
@@ -88,7 +97,7 @@ class RecorderNode(Node):
         super().__init__("recorder")
         values = {name: self.declare_parameter(name, default, ParameterDescriptor(
             description=f"{text} [{units}]" if units else text, read_only=True,
-            integer_range=[IntegerRange(from_value=1024, to_value=1 << 30, step=1)]
+            integer_range=[IntegerRange(from_value=1024, to_value=MAX_CHUNK_SIZE, step=1)]
             if name == "chunk_size" else [])).value
             for name, default, units, text in PARAMETERS}
         output, compression, scenario = values["output"], values["compression"], \
@@ -111,11 +120,15 @@ class RecorderNode(Node):
         try:
             self.bag = BagWriter(str(output), compression=str(compression),
                                  chunk_size=int(chunk_size), custom_data=custom)
+        except BagWriteError:
+            raise  # a full disk: exit 1, not a configuration error
         except (BagError, OSError) as exc:
             raise ConfigError(f"parameter 'output': {exc}") from None
         self.wanted = list(dict.fromkeys(topics))
         self.subscribed: dict[str, Any] = {}
         self.last_message = time.monotonic()
+        self.first_data: dict[str, bytes] = {}
+        """The first message (CDR) recorded on each topic, for the first stamp."""
         # The subscriptions live on a hidden node that no executor spins: a timer takes
         # whatever has arrived on all of them every POLL_S, instead of one executor wake per
         # message (the recorder shares 2 cores with the graph it records).
@@ -192,14 +205,41 @@ class RecorderNode(Node):
                 if got is None:
                     break
                 data, info = got
+                if name not in self.first_data:
+                    self.first_data[name] = bytes(data)
                 write(name, data, time.time_ns(), int(info.get("source_timestamp", 0)) or None)
                 n += 1
         if n:
             self.last_message = time.monotonic()
         return n
 
+    def first_stamps(self) -> dict[str, int]:
+        """The sim-time stamp (ns) of the first message recorded on each topic that has one
+        (/clock: its time; others: header.stamp)."""
+        from rclpy.serialization import deserialize_message
+
+        out: dict[str, int] = {}
+        for name, data in self.first_data.items():
+            if name == CLOCK:
+                stamp_ns = clock_stamp(data)
+                if stamp_ns is not None:
+                    out[name] = stamp_ns
+                continue
+            sub = self.subscribed.get(name)
+            try:
+                msg = deserialize_message(data, sub.msg_type) if sub is not None else None
+                stamp = msg.header.stamp if msg is not None else None
+            except Exception:  # no header, or does not deserialize: no stamp from it
+                continue
+            if stamp is not None:
+                out[name] = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+        return out
+
     def finish(self) -> dict[str, int]:
         self.poll()
+        stamps = self.first_stamps()
+        self.bag.first_stamps = stamps
+        self.bag.first_stamp_ns = stamps.get(CLOCK, min(stamps.values(), default=None))
         self.bag.finish()
         return self.bag.counts()
 
@@ -214,7 +254,8 @@ def main(args: Sequence[str] | None = None) -> None:
 
 def run_recorder(args: Sequence[str] | None = None) -> int:
     """Jazzy main with a draining stop: SIGINT/SIGTERM end the spin, queued messages are
-    still taken, the bag is finalized; exit 0 (2 on a configuration error)."""
+    still taken, the bag is finalized; exit 0 (2 on a configuration error, 1 if the bag
+    cannot be written)."""
     stop = {"asked": False}
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -243,12 +284,24 @@ def run_recorder(args: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"recorder: error: {exc}", file=sys.stderr)
         code = EXIT_CONFIG
+    except BagError as exc:  # BagWriteError: a full disk, a file size limit...
+        print(f"recorder: error: {exc}", file=sys.stderr)
+        code = EXIT_WRITE
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is not None:
-            node.finish()
+            try:
+                node.finish()
+            except BagError as exc:
+                print(f"recorder: error: {exc}", file=sys.stderr)
+                code = EXIT_WRITE
     finally:
         if node is not None:
-            node.bag.finish()
+            try:
+                node.bag.finish()
+            except BagError as exc:
+                if code == 0:
+                    print(f"recorder: error: {exc}", file=sys.stderr)
+                    code = EXIT_WRITE
             node.destroy_node()
         try_shutdown()
     return code

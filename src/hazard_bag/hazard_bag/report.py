@@ -16,7 +16,9 @@ writes into ``out`` (default: the directory that holds the first bag):
   at that time with the sensor paths up to it, coloured by mode, the current position marked.
 - ``modes.png``: each bag's and sensor's mode over time as coloured bars.
 - ``report.md``: the bags, the event-time table next to the paper's (Section VI), the L2 errors
-  at 1, 2, 5, 10 s, the figures, and a line per damaged bag.
+  at 1, 2, 5, 10 s, the figures, and a line per damaged bag, per bag whose recorder joined
+  late (its first stamp after t = 0; such a bag is not "intact"), and per topic with messages
+  that did not decode (counted and left out).
 
 Mode colours (:data:`MODE_COLORS`) and policy colours (:data:`POLICY_COLORS`, those of
 ``hazard_core.plot``) are the same in every figure. Each bag is read once (its diagnostics,
@@ -46,7 +48,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from hazard_bag.export import field_values_yx
-from hazard_bag.reader import Bag
+from hazard_bag.reader import Bag, late_text
 from hazard_bag.series import RunSeries, SensorSeries, bag_scenario, load_run
 from hazard_core.study import L2_TIMES, PAPER_EVENTS, event_time
 from hazard_msgs_py.names import Modes, Topics
@@ -547,7 +549,12 @@ def _markdown(runs: Sequence[_Run], seconds: float) -> str:
     bag_rows = []
     for r in runs:
         b = r.bag
-        state = "intact" if not b.damage else f"damaged, {b.recovered} messages recovered"
+        states = []
+        if b.damage:
+            states.append(f"damaged, {b.recovered} messages recovered")
+        if b.late_s > 0:
+            states.append(f"late: recording starts at t = {b.late_s:.2f} s")
+        state = "; ".join(states) or "intact"
         bag_rows.append([r.label, f"`{bag_location(b)}`", r.series.policy, f"{r.end:.2f}",
                          f"{b.duration_s:.2f}", str(b.message_count), state])
     lines += _table(["label", "bag", "policy", "sim duration (s)", "recording (wall, s)",
@@ -558,6 +565,11 @@ def _markdown(runs: Sequence[_Run], seconds: float) -> str:
         lines += [f"- **Damaged:** `{r.bag.file}` was damaged ({r.bag.damage}); "
                   f"{r.bag.recovered} messages were recovered, the series end at "
                   f"t = {r.end:.2f} s." for r in damaged]
+    late = [r for r in runs if r.bag.late_s > 0]
+    if late:
+        lines.append("")
+        lines += [f"- **Late start:** `{bag_location(r.bag)}`: {late_text(r.bag)}."
+                  for r in late]
     bad = [(r, topic, n) for r in runs for topic, n in sorted(r.series.bad.items())]
     if bad:
         lines.append("")

@@ -7,7 +7,8 @@ one entry per stamp (sim time t_k, s): each sensor's mass, mode and located even
 (``/<s>/measurement``), the L2 norms (``/observer/l2_error``) and, on request, the fields
 (``/plant/field``, ``/observer/estimate``, ``/observer/error``) as (T, nx, ny) arrays. A stamp
 recorded twice (history replayed by a restarted publisher) counts once, first copy kept.
-Messages that do not decode are counted in :attr:`RunSeries.bad`, not fatal.
+Messages that do not deserialize or decode (and field messages on another grid than the
+topic's first) are counted per topic in :attr:`RunSeries.bad` and left out, not fatal.
 """
 
 from __future__ import annotations
@@ -17,11 +18,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import yaml
 
-from hazard_bag.reader import Bag
+from hazard_bag.errors import BagCorruptError
+from hazard_bag.reader import Bag, load_yaml_bounded
 from hazard_bag.writer import PROJECT_KEY
 from hazard_core.arraytypes import FloatArray
+from hazard_core.errors import HazardCoreError
 from hazard_core.scenario import Scenario, scenario_from_dict
 from hazard_core.study import SAMPLE_PERIOD
 from hazard_msgs_py import codecs
@@ -125,11 +127,22 @@ class RunSeries:
 
 
 def bag_scenario(bag: Bag) -> Scenario | None:
-    """The scenario stored in the bag by the recorder, or None."""
+    """The scenario stored in the bag by the recorder, or None; BagCorruptError (one line) if
+    the stored text is damaged (see :mod:`hazard_bag.reader`) or no longer a valid scenario."""
+    if bag.metadata_problem:
+        raise BagCorruptError(bag.file, bag.metadata_problem)
     text = bag.custom.get(f"{PROJECT_KEY}.scenario")
     if not text:
         return None
-    return scenario_from_dict(yaml.safe_load(text))
+    data = load_yaml_bounded(text, bag.file, "the stored scenario")
+    if not isinstance(data, dict):
+        raise BagCorruptError(bag.file, "the stored scenario is not a mapping")
+    try:
+        return scenario_from_dict(data)
+    except (HazardCoreError, TypeError, ValueError, KeyError, AttributeError, OverflowError,
+            RecursionError) as exc:  # a scenario written without a checksum may hold anything
+        raise BagCorruptError(bag.file, "the stored scenario is not valid: "
+                              + " ".join(str(exc).split())[:300]) from None
 
 
 def load_run(bag: Bag, fields: bool | Iterable[str] = False,
@@ -160,7 +173,7 @@ def load_run(bag: Bag, fields: bool | Iterable[str] = False,
     if field_times is not None:
         wanted_ns = {codecs.ns_from_seconds(max(0.0, t)) for t in field_times}
     present = [t for t in topics if t in bag.topics]
-    for m, msg in bag.decoded(present):
+    for m, msg in bag.decoded(present, bad=bad):
         try:
             if m.topic == Topics.DIAGNOSTICS:
                 stamp = codecs.ns_from_stamp(msg.header.stamp)
@@ -201,6 +214,12 @@ def load_run(bag: Bag, fields: bool | Iterable[str] = False,
             continue
         stamps = sorted(by_stamp)
         first = by_stamp[stamps[0]]
+        grid = (first.x_nodes.tolist(), first.y_nodes.tolist())
+        other = [s for s in stamps if (by_stamp[s].x_nodes.tolist(),
+                                        by_stamp[s].y_nodes.tolist()) != grid]
+        if other:  # decodable, but not on the grid of the first: counted as bad
+            bad[topic] = bad.get(topic, 0) + len(other)
+            stamps = [s for s in stamps if s not in set(other)]
         series.fields[topic] = FieldSeries(
             topic, _arr(s / 1e9 for s in stamps), first.x_nodes, first.y_nodes,
             np.stack([by_stamp[s].values for s in stamps]))
