@@ -198,9 +198,13 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
                 with _stops_deferred():
                     graph.stop()
                 tail = graph.tail(dead.name)
+                said = [line for line in tail.splitlines()
+                        if line.startswith(f"{dead.name}: error: ")]
+                # a node that says why it stopped (one line, by runtime.run) is quoted alone
                 raise RunFailedError(f"node '{dead.name}' exited during the {policy} run "
                                 f"({describe_exit(dead.popen.returncode)}; log {dead.log})"
-                                + (f"; its last output:\n{tail}" if tail else ""))
+                                + (f": {said[-1]}" if said else
+                                   f"; its last output:\n{tail}" if tail else ""))
             now = time.monotonic()
             if monitor.clock_ns != last_clock:
                 last_clock, last_progress = monitor.clock_ns, now
