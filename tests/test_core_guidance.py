@@ -147,3 +147,41 @@ def test_restore_rejects_a_state_of_another_scenario(make_scenario: Callable[...
         g.restore(state)
     with pytest.raises(ValueError, match="lacks"):
         g.restore({"sensors": {}})
+
+
+def test_restore_accepts_a_negative_signed_mass(make_scenario: Callable[..., Any]) -> None:
+    # Negative readings (the Galerkin undershoot) lower a signed dose below 0 legitimately: a
+    # state with m = -2.83 is restored and the integral continues from it.
+    g = _guidance(make_scenario, "ternary", [-0.5])
+    err = _error_field(g)
+    pos = np.array([[0.3, 0.5]])
+    for k in range(5):
+        g.update(k, pos, np.array([-0.5]), err)
+    state = g.state()
+    state["sensors"]["s0"]["m"] = -2.83
+    h = _guidance(make_scenario, "ternary", [-0.5])
+    h.restore(state)
+    out = h.update(5, pos, np.array([-0.5]), err)
+    assert out.health[0].mass == pytest.approx(-2.83 - 0.05, abs=1e-14)
+
+
+def test_a_positive_dose_never_falls_and_cannot_restore_below_zero(
+        make_scenario: Callable[..., Any]) -> None:
+    scn = make_scenario({"time": {"dt": DT, "t_end": 10.0},
+                         "guidance": {"dose": "positive", "mass_coupling": "collective"},
+                         "sensors": {"s0": {"position": [0.3, 0.5]},
+                                     "s1": {"position": [0.6, 0.5]}}})
+    g = Guidance(scn)
+    err = _error_field(g)
+    pos = np.array([[0.3, 0.5], [0.6, 0.5]])
+    readings = [(1.0, 0.5), (-1.0, 0.5), (-2.0, -0.5), (3.0, -1.0), (1.0, 1.0)]
+    masses = [[h.mass for h in g.update(k, pos, np.array(z), err).health]
+              for k, z in enumerate(readings)]
+    # per step: trapezoid, or the triangle z+^2 dt / (2 |dz|) at a sign change
+    want0 = np.cumsum([0.0, 0.5 * DT * 1.0 / 2.0, 0.0, 0.5 * 9.0 * DT / 5.0, 0.2])
+    want1 = np.cumsum([0.0, 0.05, 0.5 * 0.25 * DT / 1.0, 0.0, 0.5 * DT / 2.0])
+    assert_allclose(np.array(masses), np.column_stack([want0, want1]), rtol=1e-13, atol=1e-16)
+    state = g.state()
+    state["sensors"]["s0"]["m"] = -0.1
+    with pytest.raises(ValueError, match=r"mass -0\.1 not in \[0, m_max\]"):
+        g.restore(state)

@@ -1,7 +1,13 @@
 """Mixed guidance policies: modes (Tables I and II), directions (eqs. (10)-(11)), speed (13).
 
-Everything here is a pure function of the mass, the error gradient and the settings; the
-stateful part (the averse latch, event times) is :class:`ModeMachine`.
+Everything here is a pure function of the mass, the gradient of the information measure and
+the settings; the stateful part (the averse latch, event times) is :class:`ModeMachine`.
+
+``policy: static | lawnmower`` are baselines whose path ignores the mode (the path logic is
+:mod:`hazard_core.baselines`). Their mode machine still runs, on Table II's ternary bands, so a
+baseline reports the same dose milestones (neutral at m_thresh - eps, averse at m_thresh + eps,
+inoperative at m_max) as the ternary policy and a study compares first-averse times like for
+like; only ``inoperative`` changes what a baseline does (it stops).
 """
 
 from __future__ import annotations
@@ -11,7 +17,7 @@ import math
 from dataclasses import dataclass
 from enum import StrEnum
 
-from hazard_core.mass import MassSegment
+from hazard_core.mass import MassCurve, MassSegment
 from hazard_core.scenario import GuidanceSpec
 
 
@@ -53,7 +59,11 @@ class Event:
 
 
 class ModeMachine:
-    """The mode of one sensor, advanced step by step with event times located inside steps."""
+    """The mode of one sensor, advanced step by step with event times located inside steps.
+
+    ``binary`` follows Table I; ``ternary`` and the baselines (``static``, ``lawnmower``, whose
+    modes are reported only: see the module docstring) follow Table II.
+    """
 
     def __init__(self, spec: GuidanceSpec) -> None:
         self.spec = spec
@@ -74,7 +84,7 @@ class ModeMachine:
         self.mode = self.decide(m, Mode.SENSITIVE)
         return self.mode
 
-    def advance(self, seg: MassSegment, until: float | None = None) -> list[Event]:
+    def advance(self, seg: MassSegment | MassCurve, until: float | None = None) -> list[Event]:
         """Walk the mass curve of one step; ``until`` (offset) cuts it (the sensor died)."""
         end = seg.dt if until is None else until
         taus = sorted({t for lv in self.levels for t in seg.crossings(lv) if t <= end})
@@ -129,7 +139,9 @@ def velocity_command(mode: Mode, grad: tuple[float, float], m: float, spec: Guid
                      v_max: float, edge: str = "interior") -> tuple[float, float]:
     """The commanded velocity (m/s, map frame) of eqs. (12)/(14) for one sensor.
 
-    * sensitive: +N v(t) (up the error gradient); averse: -N v(t) (down it);
+    * sensitive: +N v(t) (up ``grad``, the gradient of the information measure: the error in
+      the paper, :mod:`hazard_core.guidance` for the others); averse: -N v(t) (down it; with
+      ``averse: hazard`` the guidance passes the estimate's gradient instead);
     * neutral, ``level_set``: along the unit tangent (-e_y, e_x) of the level set (for both
       direction laws: sign components would leave the level set); ``slow``:
       +N v(t) times ``neutral_speed_factor``;

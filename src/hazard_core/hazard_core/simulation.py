@@ -3,7 +3,9 @@
 One cycle at step k runs the same calls, in the same order and on the same arrays, as the
 lockstep graph: the plant's measurements and true field at t_k -> the observer brings the
 estimate to t_k and forms the error field -> the guidance updates masses and modes and
-commands velocities -> the plant steps to t_{k+1}. Recorders (py-pde's trackers) plug into the
+commands velocities -> the plant steps to t_{k+1}. The guidance is handed the estimate and the
+estimate's covariance only when one of its sensors' measures uses them (``Guidance.needs_*``),
+so the paper's path computes nothing more than before. Recorders (py-pde's trackers) plug into the
 loop without the models knowing.
 """
 
@@ -73,8 +75,9 @@ def simulate(scenario: Scenario, recorders: Sequence[Recorder] = (),
     for k in range(n + 1):
         meas = plant.measurements()
         obs = observer.update(k, meas.positions, meas.values, plant.field())
-        assert obs.error is not None
-        guid = guidance.update(k, meas.positions, meas.values, obs.error)
+        guid = guidance.update(k, meas.positions, meas.values, obs.error,
+                               estimate=obs.estimate if guidance.needs_estimate else None,
+                               covariance=obs.covariance if guidance.needs_covariance else None)
         for rec in recorders:
             rec.record(meas, obs, guid)
         if progress is not None:
