@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from conftest import build_scenario
+from conftest import PEAK_KB_SNIPPET, build_scenario
 from graph_helpers import Launcher, hazard_executable, next_domain_id, ros_env
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -345,12 +345,12 @@ def peak_rss_of(args: Sequence[str], env: dict[str, str] | None = None,
     import subprocess
     import sys
 
-    code = ("import resource, sys\n"
+    code = ("import sys\n"
             "from hazard_bag.cli import main\n"
             "try:\n"
             "    rc = main(sys.argv[1:])\n"
             "finally:\n"
-            "    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+            f"    kb = {PEAK_KB_SNIPPET}\n"
             "    sys.stdout.write(f'\\nPEAK_RSS_KB={kb}\\n')\n"
             "sys.exit(rc)\n")
     proc = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,

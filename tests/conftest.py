@@ -31,6 +31,27 @@ BASE_SCENARIO: dict[str, Any] = {
 }
 
 
+# Peak memory. getrusage's ru_maxrss survives exec (a child started by vfork/posix_spawn from a
+# large pytest process reports the parent's peak) and never falls, so a bound on it can pass
+# without measuring anything. /proc/self/status's VmHWM belongs to the process's own address
+# space, and writing 5 to /proc/self/clear_refs resets it (Linux >= 4.0).
+PEAK_KB_SNIPPET = ("int(next(l for l in open('/proc/self/status') if l.startswith('VmHWM'))"
+                   ".split()[1])")
+"""A Python expression for the running process's peak RSS (kB), for code run in a child."""
+
+
+def reset_peak_rss() -> None:
+    """Start a new peak-RSS measurement of this process (see :func:`peak_rss_kb`)."""
+    with open("/proc/self/clear_refs", "w") as f:
+        f.write("5")
+
+
+def peak_rss_kb() -> int:
+    """This process's peak RSS (kB) since it started or since :func:`reset_peak_rss`."""
+    with open("/proc/self/status") as f:
+        return int(next(line for line in f if line.startswith("VmHWM")).split()[1])
+
+
 def _merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
     out = copy.deepcopy(base)
     for key, value in over.items():

@@ -16,7 +16,6 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import resource
 import shutil
 import signal
 import sys
@@ -42,6 +41,7 @@ from bag_fixtures import (
     read_csv,
     write_synthetic_bag,
 )
+from conftest import peak_rss_kb, reset_peak_rss
 from graph_helpers import INSTALL, Launcher, Probe, hazard_executable, p, ros_env
 from hazard_bag.cli import main
 from hazard_bag.export import export
@@ -572,8 +572,8 @@ def test_a_late_bag_is_not_intact_in_the_report(tmp_path: Path) -> None:
 # ---------------------------------------------------------------------------------------------
 
 def peak_rss() -> int:
-    """This process's peak RSS so far (bytes; getrusage, monotonic)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    """This process's peak RSS (bytes) since it started or since the last reset_peak_rss()."""
+    return peak_rss_kb() * 1024
 
 
 DECODED = [Topics.odom("s0"), Topics.cmd_vel("s1"), Topics.measurement("s0"),
@@ -649,6 +649,7 @@ def test_property_damaged_bags_fail_in_one_line_or_recover(
         damage: tuple[Any, ...]) -> None:
     event(damage[0] if damage[0] != "flip_region" else f"flip in {damage[1]}")
     tmp = tmp_path_factory.mktemp("prop")
+    reset_peak_rss()
     rss0 = peak_rss()
     if damage[0] == "bomb":
         compression, declared, actual, fragment = BOMBS[damage[1]]

@@ -401,7 +401,10 @@ def test_a_flood_of_readings_ends_in_a_clear_error_or_the_undisturbed_result(
     if code == 0:
         _undisturbed(out)
     else:
-        _assert_failed_naming(code, out, err, "'/flooder'")
+        # the flooder is named once discovered; a forged reading seen before that is caught
+        # by the monitor as a second, different reading of one step: a clear error either way
+        _assert_failed_naming(code, out, err)
+        assert "'/flooder'" in err or "the run contradicts itself" in err, err[-2000:]
 
 
 @graph

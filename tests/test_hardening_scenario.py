@@ -18,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-import resource
 import subprocess
 import sys
 import textwrap
@@ -33,7 +32,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import set_key
+from conftest import PEAK_KB_SNIPPET, peak_rss_kb, reset_peak_rss, set_key
 from hazard_core import footprint
 from hazard_core.errors import MAX_VALUE_CHARS, HazardCoreError, NonFiniteStateError, ScenarioError
 from hazard_core.scenario import (
@@ -189,11 +188,12 @@ def _measure_load(path: Path) -> dict[str, float]:
     """Load ``path`` in a fresh process: exit code, seconds and peak RSS growth (kB) of the
     load alone (imports done first), and the first line of its error."""
     code = textwrap.dedent(f"""
-        import json, resource, sys, time
+        import json, sys, time
         from hazard_core.errors import ScenarioError
         from hazard_core.scenario import load_scenario
         load_scenario("paper")  # imports and caches warm
-        rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        open("/proc/self/clear_refs", "w").write("5")  # peak RSS from here on
+        rss0 = {PEAK_KB_SNIPPET}
         t0 = time.perf_counter()
         try:
             load_scenario({str(path)!r})
@@ -201,7 +201,7 @@ def _measure_load(path: Path) -> dict[str, float]:
         except ScenarioError as exc:
             err = str(exc)
         dt = time.perf_counter() - t0
-        rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        rss1 = {PEAK_KB_SNIPPET}
         print(json.dumps({{"s": dt, "rss_kb": rss1 - rss0, "err": err}}))
     """)
     proc = _run([sys.executable, "-c", code], timeout=60)
@@ -351,14 +351,13 @@ def test_max_memory_option_of_the_study() -> None:
 def test_footprint_is_an_upper_bound_of_the_measured_peak() -> None:
     # An independent measurement: the peak RSS of a fresh process that builds and runs the
     # paper PDE on 120 x 120 elements (14,161 unknowns) for 3 steps.
-    code = textwrap.dedent("""
-        import resource
+    code = textwrap.dedent(f"""
         from hazard_core.scenario import load_scenario
         from hazard_core.simulation import simulate
         scn = load_scenario("paper").with_overrides(
-            {"mesh.nx": 120, "mesh.ny": 120, "time.t_end": 0.03})
+            {{"mesh.nx": 120, "mesh.ny": 120, "time.t_end": 0.03}})
         simulate(scn)
-        print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+        print({PEAK_KB_SNIPPET} * 1024)
     """)
     proc = _run([sys.executable, "-c", code], timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -478,7 +477,8 @@ def test_a_damaged_scenario_file_loads_or_is_one_error_line(tmp_path_factory: An
                                                             raw: bytes) -> None:
     path = tmp_path_factory.mktemp("damaged") / "s.yaml"
     path.write_bytes(raw)
-    rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    reset_peak_rss()
+    rss0 = peak_rss_kb()
     try:
         scn = load_scenario(path)
     except ScenarioError as exc:
@@ -490,7 +490,7 @@ def test_a_damaged_scenario_file_loads_or_is_one_error_line(tmp_path_factory: An
         if footprint.estimate(short).simulation < 2 * 2**30:
             with contextlib.suppress(NonFiniteStateError):  # a clear error of its own
                 simulate(short)
-    grown = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss0
+    grown = peak_rss_kb() - rss0
     assert grown < RSS_BOUND_KB, f"peak RSS grew by {grown} kB"
 
 

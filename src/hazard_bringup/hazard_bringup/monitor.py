@@ -176,6 +176,7 @@ class RunMonitor(Node):
 
     def _contradiction(self, what: str | None) -> None:
         if what is not None:
+            self.check_peers()  # a forger already visible is the better explanation: name it
             raise RunRejectedError(f"the run contradicts itself: {what}; no result")
 
     def _on_measurement(self, sensor: str, msg: PointCloud2) -> None:

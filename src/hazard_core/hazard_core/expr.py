@@ -203,7 +203,11 @@ def parse(source: object, allowed: tuple[str, ...],
     # Integer constants become floats: no big-integer arithmetic (10**400, 9**9**9).
     for node in ast.walk(tree):
         if isinstance(node, ast.Constant) and isinstance(node.value, int):
-            node.value = float(node.value)
+            try:
+                node.value = float(node.value)
+            except OverflowError:
+                raise ExpressionError(f"the integer {str(node.value)[:20]}... in {shown} is "
+                                      "beyond the float range (about 1.8e308)") from None
     args = ast.arguments(posonlyargs=[], args=[ast.arg(arg=a) for a in ("x", "y", "t", "lx", "ly")],
                          kwonlyargs=[], kw_defaults=[], defaults=[])
     lam = ast.fix_missing_locations(ast.Expression(body=ast.Lambda(args=args, body=tree.body)))
