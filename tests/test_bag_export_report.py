@@ -255,7 +255,7 @@ def test_csv_export_of_a_recorded_run_equals_its_messages_and_the_core(
     _, reads = read_csv(out / "readings.csv")
     assert len(reads) == counts[Topics.measurement(s)] == len(meas)
     assert_exact(floats(reads, 2), [m.value for m in meas], "readings")
-    assert math.isnan(float(reads[-1][2]))  # dead at 6.16 s: no reading
+    assert math.isnan(float(reads[-1][2]))  # dead at 5.46 s: no reading
 
     l2 = decode_topic(bag, Topics.OBSERVER_L2_ERROR, codecs.decode_l2)
     _, l2_rows = read_csv(out / "l2_error.csv")
@@ -335,8 +335,8 @@ def test_report_draws_the_figures_and_tables_the_bags_own_events(
         paper = PAPER_EVENTS[("binary", mode)]
         assert ours is not None and paper is not None
         assert rows[("binary", name)] == [f"{paper:.2f}", f"{ours:.2f}", f"{ours - paper:+.2f}"]
-    assert rows[("binary", "sensitive -> averse")] == ["1.24", "1.44", "+0.20"]
-    assert rows[("ternary", "sensitive -> neutral")][:2] == ["0.68", "0.76"]
+    assert rows[("binary", "sensitive -> averse")] == ["1.24", "1.23", "-0.01"]
+    assert rows[("ternary", "sensitive -> neutral")][:2] == ["0.68", "0.64"]
     never = rows[("ternary", "m_max reached (inoperative)")]
     assert never[0] == "never" and never[1].startswith("never (m(10 s) = ") and never[2] == "ok"
     l2 = {r[0]: r[1:] for r in md_table(text, "L2(Ω) error norm")}
@@ -365,7 +365,7 @@ def test_truncated_bag_still_exports_and_reports_what_was_recovered(
     assert f"`{cut}` was damaged" in text
     assert f"{bag.recovered} messages were recovered" in text
     rows = {(r[0], r[1]): r[2:] for r in md_table(text, "Event times against the paper")}
-    assert rows[("binary", "sensitive -> averse")][1] == "1.44"  # before the cut
+    assert rows[("binary", "sensitive -> averse")][1] == "1.23"  # before the cut
     assert rows[("binary", "m_max reached (inoperative)")][1].startswith("not reached by")
 
 

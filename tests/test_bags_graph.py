@@ -95,7 +95,7 @@ def _scenario_file(bag: Bag, tmp: Path) -> Path:
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Bag, Scenario]]:
-    """A lockstep binary run of the paper scenario (1.6 s, past the averse switch at 1.44 s)
+    """A lockstep binary run of the paper scenario (1.6 s, past the averse switch at 1.23 s)
     recorded by ``hazard run --record``."""
     tmp = tmp_path_factory.mktemp("recorded")
     launcher = Launcher(tmp / "logs")

@@ -20,7 +20,6 @@ from numpy.testing import assert_allclose
 from scipy.special import j1
 
 from hazard_core.covariance import DenseCovariance
-from hazard_core.errors import ScenarioError
 from hazard_core.galerkin import Discretization
 from hazard_core.guidance import FOOTPRINT_RADIUS_CELLS, Guidance, footprint_gradient
 from hazard_core.policy import Mode
@@ -278,10 +277,16 @@ def test_the_footprint_removes_the_node_parking_fixed_point(
 # --------------------------------------------------------------------------- bad input
 
 
-def test_truth_free_measures_reject_the_recovered_gradient(
+def test_the_error_gradient_rule_leaves_the_truth_free_measures_alone(
         make_scenario: Callable[..., Any]) -> None:
-    with pytest.raises(ScenarioError, match=r"'guidance\.gradient' = 'smoothed'.*element"):
-        _setup(make_scenario, information="variance", gradient="smoothed")
+    # guidance.gradient says how the *error field's* gradient is taken; a truth-free measure
+    # is always averaged over the footprint, so both settings give the same commands
+    cmds = []
+    for gradient in ("element", "smoothed"):
+        g, disc = _setup(make_scenario, information="variance", gradient=gradient)
+        cmds.append([o.commands for o in _drive(g, [0.1] * 3, covariance=_rank_one(disc))])
+    np.testing.assert_array_equal(cmds[0], cmds[1])
+    assert np.any(np.asarray(cmds[0]) != 0.0)
 
 
 def test_missing_inputs_name_what_is_needed(make_scenario: Callable[..., Any]) -> None:

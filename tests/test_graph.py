@@ -277,7 +277,9 @@ def test_commands_have_the_policy_signs(mode_runs: dict[str, ModeRun], policy: s
         health = run.diag[stamp][0]
         cmd = np.array([run.cmds[stamp].vx, run.cmds[stamp].vy])
         meas = run.meas[stamp]
-        grad = np.array(mesh.gradient_at(run.error[stamp].values, meas.x, meas.y))
+        gradient_at = (mesh.smoothed_gradient_at if spec.guidance.gradient == "smoothed"
+                       else mesh.gradient_at)
+        grad = np.array(gradient_at(run.error[stamp].values, meas.x, meas.y))
         v = min(max(1.0 - health.mass / health.m_max, 0.0), 1.0) * spec.vehicle.v_max
         where = f"{policy} t = {stamp / 1e9:g} s, mode {health.mode}, cmd {cmd}, grad {grad}"
         if health.mode == "sensitive":

@@ -174,15 +174,24 @@ class TensorMesh:
         the adjacent elements' edge gradients; one-sided on the boundary), interpolated
         bilinearly. Removes the jump of the element gradient across edges."""
         ex, ey, s, r = self.locate(x, y)
-        i0, i1 = max(ex - 1, 0), min(ex + 3, self.nx + 1)
-        j0, j1 = max(ey - 1, 0), min(ey + 3, self.ny + 1)
-        patch = full[i0:i1, j0:j1]
-        gx_p = np.gradient(patch, self.x_nodes[i0:i1], axis=0)
-        gy_p = np.gradient(patch, self.y_nodes[j0:j1], axis=1)
-        a, b = ex - i0, ey - j0
-        w = np.array([[(1 - s) * (1 - r), (1 - s) * r], [s * (1 - r), s * r]])
-        return (float(np.sum(w * gx_p[a:a + 2, b:b + 2])),
-                float(np.sum(w * gy_p[a:a + 2, b:b + 2])))
+        nx, ny, hx, hy = self.nx, self.ny, self.hx, self.hy
+        # the 4 x 4 patch of nodes around the element as plain floats: a few us, where
+        # np.gradient on the patch cost about 100 us a call (the paper's per-step guidance)
+        i0, j0 = max(ex - 1, 0), max(ey - 1, 0)
+        rows = full[i0:min(ex + 3, nx + 1), j0:min(ey + 3, ny + 1)].tolist()
+
+        def node_gradient(i: int, j: int) -> tuple[float, float]:
+            il, ih = max(i - 1, 0), min(i + 1, nx)
+            jl, jh = max(j - 1, 0), min(j + 1, ny)
+            gx = (rows[ih - i0][j - j0] - rows[il - i0][j - j0]) / ((ih - il) * hx)
+            gy = (rows[i - i0][jh - j0] - rows[i - i0][jl - j0]) / ((jh - jl) * hy)
+            return gx, gy
+
+        g00, g10 = node_gradient(ex, ey), node_gradient(ex + 1, ey)
+        g01, g11 = node_gradient(ex, ey + 1), node_gradient(ex + 1, ey + 1)
+        w00, w10, w01, w11 = (1 - s) * (1 - r), s * (1 - r), (1 - s) * r, s * r
+        return (w00 * g00[0] + w10 * g10[0] + w01 * g01[0] + w11 * g11[0],
+                w00 * g00[1] + w10 * g10[1] + w01 * g01[1] + w11 * g11[1])
 
     def point_stencil(self, x: float, y: float) -> Stencil:
         """Dirac functional u -> u(x, y) on the dofs (Dirichlet corners drop out).

@@ -75,7 +75,6 @@ import numpy as np
 from hazard_core.arraytypes import FloatArray
 from hazard_core.baselines import Lawnmower
 from hazard_core.covariance import CovarianceView
-from hazard_core.errors import ScenarioError
 from hazard_core.galerkin import TensorMesh
 from hazard_core.kalman import R_FLOOR
 from hazard_core.mass import ExposureMeter, MassCurve, MassSegment
@@ -198,11 +197,6 @@ class Guidance:
                         scenario.time.dt, spec.edge, time_constant=tau,
                         key=_key(scenario, spec, "lawnmower_spacing"))
                 continue
-            if g.information in TRUTH_FREE and g.gradient != "element":
-                raise ScenarioError(
-                    _key(scenario, spec, "gradient"), g.gradient,
-                    f"element with information = {g.information} (its gradient is averaged "
-                    "over the sensor's footprint, which replaces the recovered gradient)")
         guided = [s for s in sensors if s.guidance.policy not in BASELINES]
         self.needs_error = any(s.guidance.information == "error" for s in guided)
         self.needs_covariance = any(s.guidance.information in TRUTH_FREE for s in guided)

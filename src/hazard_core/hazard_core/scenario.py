@@ -304,8 +304,10 @@ class GuidanceSpec:
                                             hi=1.0)
     direction: str = entry("choice", "sign", "Direction law: sign (per axis) or unit (eq. 11)",
                            choices=DIRECTION_LAWS)
-    gradient: str = entry("choice", "element", "Error gradient at the sensor: element or "
-                          "smoothed", choices=GRADIENTS)
+    gradient: str = entry("choice", "element", "Gradient of the error field at the sensor "
+                          "(information error): element (one-sided on an element edge) or "
+                          "smoothed (recovered, continuous); the truth-free measures always "
+                          "average over the sensor's footprint", choices=GRADIENTS)
     mass_coupling: str = entry("choice", "individual", "Modes from each sensor's mass or the "
                                "collective mean", choices=COUPLINGS)
     information: str = entry("choice", "error", "Information measure: error (needs truth), "

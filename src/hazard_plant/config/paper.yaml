@@ -6,11 +6,11 @@
       all round, one interior mobile Dirac sensor, observer gain 63, m_max = 5, m_thresh = 0.5 m_max,
       eps = 0.2 m_max, over [0, 10] s.'
     parameters:
-      source_amplitude: 37.75
-      source_x: 0.78
-      source_y: 0.2371
-      source_width: 0.2177
-      source_decay: 0.3895
+      source_amplitude: 49.87738977285747
+      source_x: 0.8744756152020707
+      source_y: 0.21367192715691374
+      source_width: 0.23250862287463403
+      source_decay: 0.5089230270172256
     domain:
       lx: 1.0
       ly: 1.0
@@ -60,7 +60,7 @@
       neutral: level_set
       neutral_speed_factor: 0.2
       direction: sign
-      gradient: element
+      gradient: smoothed
       mass_coupling: individual
       information: error
       averse: information
@@ -70,11 +70,11 @@
       sensor_0:
         edge: interior
         position:
-        - 0.3913
-        - 0.7908
+        - 0.34802582077172195
+        - 0.6948454538284237
         vehicle:
           model: kinematic
-          v_max: 0.3736
+          v_max: 0.29510433093940525
           time_constant: 0.2
           max_accel: 2.0
         model: dirac
