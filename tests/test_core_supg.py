@@ -394,7 +394,11 @@ def test_paper_field_at_one_second() -> None:
     # The issue's figures for plain Galerkin (min -1.22, max 4.78, 7 % of the nodes negative)
     # and SUPG's against the characteristics maximum 1.697: SUPG 1.639 (3 % low: diffusion and
     # the nodes' spacing), Galerkin 2.8x over.
-    base = load_scenario("paper")
+    # (the source values of the issue's scenario; the shipped paper.yaml has since been refitted)
+    base = load_scenario("paper").with_overrides({
+        "parameters.source_amplitude": 37.75, "parameters.source_x": 0.78,
+        "parameters.source_y": 0.2371, "parameters.source_width": 0.2177,
+        "parameters.source_decay": 0.3895})
     ref = _characteristics_max(base, 1.0)
     assert_allclose(ref, 1.697, atol=2e-3)
     out = {}

@@ -65,7 +65,7 @@
       information: error
       averse: information
       lawnmower_spacing: 0.2
-      dose: signed
+      dose: positive
     sensors:
       sensor_0:
         edge: interior

@@ -37,6 +37,7 @@ guidance:
   direction: sign
   gradient: smoothed
   mass_coupling: individual
+  dose: positive
 sensors:
   sensor_0:
     edge: interior
@@ -59,4 +60,5 @@ rationale:
   time.scheme: "BDF2: L-stable (the 63-delta injection is stiff, design.md 5) and second order"
   guidance.neutral: "the paper's primary neutral motion: along the level set of the error"
   guidance.direction: "the paper's 2D simplification: per-axis signs of the error gradient"
+  guidance.dose: "a reading is a concentration, so a negative one (the Galerkin undershoot, or noise) adds nothing to the dose: the positive part of the reading is integrated; in this scenario it changes no event time and m(10 s) by 4e-7"
   guidance.gradient: "the paper does not say how grad e is taken on the mesh; the element gradient jumps across element edges and made the later event times depend on dt (the averse sensor parks on a node), the recovered continuous gradient converges in dt and keeps the Dirac sensor, the 20 splines and the sign law"
