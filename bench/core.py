@@ -16,6 +16,15 @@ measurements and true field, ``Observer.update``, ``Guidance.update`` and ``Plan
 * large: the paper PDE on 100 x 100 elements (9801 dofs) with 8 interior Dirac sensors
   ``sensor_0..sensor_7`` on a 4 x 2 grid. It runs in a fresh subprocess so that its peak RSS
   (``ru_maxrss``) is its own: ``--large-warmup`` untimed steps, then ``--large-steps`` timed.
+* variance guidance: ``Guidance.update`` alone with ``guidance.information: variance`` on the
+  paper scenario, fed by the Kalman filter's covariance view: ``variance_guidance_step_us``.
+* compare: the policy study (:mod:`hazard_core.compare`) in-process with one worker,
+  ``--compare-scenarios`` random scenarios plus the paper's, every configuration, the paper's
+  mesh and 10 s: ``compare_scenarios_per_s`` (a scenario = all its configurations' runs).
+* kalman: ``Observer.update`` of the paper scenario with ``observer.kind: kalman`` (400 states,
+  the default reduced covariance), in the paper loop: ``--kalman-warmup`` steps untimed (the
+  start's transient), then ``--kalman-steps`` timed; the dense reference filter is timed over
+  a tenth as many steps (``kalman_dense_step_us``).
 * solve: one ``splu(...).solve(b)`` of the main implicit matrix (BDF2: 1.5 M + dt A) of the
   same scenario, timed one by one the same way; ``step_to_solve_ratio`` = paper step / solve.
 
@@ -61,6 +70,7 @@ GOALS = {  # figure -> (goal, unit); every goal is an upper bound
     "paper_step_us": (100.0, "us"),
     "large_step_ms": (5.0, "ms"),
     "large_peak_rss_mb": (400.0, "MB"),
+    "kalman_step_us": (1000.0, "us"),
 }
 PHASES = ("measurements", "observer", "guidance", "plant")
 LARGE_N = 100
@@ -330,7 +340,71 @@ def components_paper(warmup: int) -> dict[str, float | None]:
     return out
 
 
+def bench_kalman(steps: int, warmup: int) -> dict[str, Any]:
+    """Kalman ``Observer.update`` per step (us) in the paper loop, reduced and dense."""
+    sc = load_scenario("paper").with_overrides({"observer.kind": "kalman"})
+    out: dict[str, Any] = {}
+    for representation, n_steps in (("reduced", steps), ("dense", max(10, steps // 10))):
+        disc = Discretization(sc)
+        plant, guidance = Plant(sc, disc), Guidance(sc, disc.mesh)
+        observer = Observer(sc, disc, representation=representation)
+        times = []
+        for k in range(warmup + n_steps + 1):
+            meas = plant.measurements()
+            t0 = time.perf_counter_ns()
+            obs = observer.update(k, meas.positions, meas.values, plant.field())
+            times.append(time.perf_counter_ns() - t0)
+            assert obs.error is not None
+            plant.step(guidance.update(k, meas.positions, meas.values, obs.error).commands)
+        out[representation] = stats(np.array(times[warmup + 1:]), 1e3)
+        out["n_dofs"] = disc.n
+    return out
+
+
+def bench_variance_guidance(steps: int, warmup: int = 20) -> dict[str, Any]:
+    """us per ``Guidance.update`` with ``guidance.information: variance`` on the paper
+    scenario, fed by the Kalman estimator's covariance view (``observer.kind: kalman``, its
+    default reduced representation; reading noise 0.01): the footprint-averaged gradient of
+    sigma^2 (16 variance evaluations) plus the mass and mode machine. Only the guidance call is
+    timed, one by one, after ``warmup`` steps; the loop around it is the in-process one."""
+    sc = load_scenario("paper").with_overrides({
+        "guidance.information": "variance", "observer.kind": "kalman",
+        "sensors.sensor_0.noise": 0.01})
+    disc = Discretization(sc)
+    plant, observer, guidance = Plant(sc, disc), Observer(sc, disc), Guidance(sc, disc.mesh)
+    clock = time.perf_counter_ns
+    out = np.empty(steps, dtype=np.int64)
+    view = ""
+    for k in range(warmup + steps):
+        meas = plant.measurements()
+        obs = observer.update(k, meas.positions, meas.values, plant.field())
+        view = type(obs.covariance).__name__
+        t0 = clock()
+        guid = guidance.update(k, meas.positions, meas.values, obs.error,
+                               covariance=obs.covariance)
+        if k >= warmup:
+            out[k - warmup] = clock() - t0
+        plant.step(guid.commands)
+    return {"step_us": stats(out, 1e3), "view": view}
+
+
 # --------------------------------------------------------------------------- report
+
+
+def bench_compare(scenarios: int) -> dict[str, Any]:
+    """The policy study (hazard_core.compare) in this process, one worker: ``scenarios``
+    random scenarios plus the paper's, every configuration on each, on the paper's mesh and
+    10 s. ``scenarios_per_s`` counts a scenario as all of its configurations' runs."""
+    from hazard_core.compare import Study, run_study
+
+    study = Study(scenarios=scenarios, resamples=200)
+    tasks = study.tasks(load_scenario("paper"))
+    t0 = time.perf_counter()
+    run_study(study, tasks)
+    wall = time.perf_counter() - t0
+    n = scenarios + 1
+    return {"scenarios": n, "configs": len(study.run_configs), "wall_s": wall,
+            "scenarios_per_s": n / wall, "run_s": wall / len(tasks)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -340,6 +414,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--large-steps", type=int, default=200, help="timed large steps")
     ap.add_argument("--large-warmup", type=int, default=10, help="large warm-up steps")
     ap.add_argument("--solve-reps", type=int, default=2000, help="timed solves (paper)")
+    ap.add_argument("--compare-scenarios", type=int, default=1,
+                    help="random scenarios of the timed policy study (plus the paper's)")
+    ap.add_argument("--kalman-steps", type=int, default=300, help="timed Kalman steps")
+    ap.add_argument("--kalman-warmup", type=int, default=100, help="Kalman warm-up steps")
     ap.add_argument("--profile", action="store_true", help="also cProfile the paper step")
     ap.add_argument("--top", type=int, default=10, help="functions in the profile")
     ap.add_argument("--large-child", action="store_true", help=argparse.SUPPRESS)
@@ -353,6 +431,9 @@ def main(argv: list[str] | None = None) -> int:
     load_before = os.getloadavg()[0]
     large = run_large_child(args)  # first, while the machine is otherwise idle
     paper = bench_paper(args.steps, args.warmup, args.solve_reps)
+    kalman = bench_kalman(args.kalman_steps, args.kalman_warmup)
+    study = bench_compare(args.compare_scenarios)
+    variance_guidance = bench_variance_guidance(200)
 
     fig: dict[str, Any] = {
         "paper_step_us": paper["step_us"]["median"],
@@ -374,6 +455,13 @@ def main(argv: list[str] | None = None) -> int:
         "large_column_solves": large["column_solves"],
         "large_column_solves_timed": large["column_solves_timed"],
         "large_build_s": large["build_s"],
+        "kalman_step_us": kalman["reduced"]["median"],
+        "kalman_step_p90_us": kalman["reduced"]["p90"],
+        "kalman_dense_step_us": kalman["dense"]["median"],
+        "kalman_n_dofs": kalman["n_dofs"],
+        "compare_scenarios_per_s": study["scenarios_per_s"],
+        "compare_run_s": study["run_s"],
+        "variance_guidance_step_us": variance_guidance["step_us"]["median"],
     }
     for key, (goal, _unit) in GOALS.items():
         fig[key.rsplit("_", 1)[0] + "_ok"] = bool(fig[key] <= goal)
@@ -405,6 +493,15 @@ def main(argv: list[str] | None = None) -> int:
         ("large column solves (timed)", f"{large['column_solves']} "
          f"({large['column_solves_timed']})", "", ""),
         ("large sensors alive at end", f"{large['alive_end']}/{large['sensors']}", "", ""),
+        (f"kalman observer step (n={kalman['n_dofs']}), median",
+         f"{fig['kalman_step_us']:.0f} us", "<= 1000 us", ok("kalman_step_us")),
+        ("kalman observer step, p90", f"{fig['kalman_step_p90_us']:.0f} us", "", ""),
+        ("  dense reference filter", f"{fig['kalman_dense_step_us']:.0f} us", "", ""),
+        (f"policy study, {study['configs']} configs x {study['scenarios']} scenarios",
+         f"{fig['compare_scenarios_per_s']:.3f} scenarios/s", "", ""),
+        ("  one run (10 s simulated)", f"{fig['compare_run_s']:.2f} s", "", ""),
+        (f"guidance step, information variance ({variance_guidance['view']}), median",
+         f"{fig['variance_guidance_step_us']:.0f} us", "", ""),
     ]
     print(f"hazard_core step benchmark (python {fig['env']['python']}, numpy "
           f"{fig['env']['numpy']}, scipy {fig['env']['scipy']}, {os.cpu_count()} cpus)")
