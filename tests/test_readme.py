@@ -15,8 +15,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_readme_parameter_table_is_the_declared_one() -> None:
     readme = (ROOT / "README.md").read_text()
-    assert markdown_table() in readme, (
-        "README parameter table is stale: paste `python -m hazard_msgs_py.params`")
+    table = markdown_table()
+    stale = [row for row in table.splitlines() if row not in readme]
+    assert table in readme, (
+        "README parameter table is stale: paste `python -m hazard_msgs_py.params`; rows not in "
+        f"the README: {stale[:5]}")
 
 
 def test_readme_recorder_table_is_the_declared_one() -> None:

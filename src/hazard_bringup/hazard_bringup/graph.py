@@ -136,9 +136,10 @@ class NodeGraph:
     def pids(self) -> dict[str, int]:
         return {p.name: p.popen.pid for p in self.procs}
 
-    def stop(self, timeout: float = 5.0, only: Sequence[str] | None = None) -> dict[str, int]:
+    def stop(self, timeout: float = 10.0, only: Sequence[str] | None = None) -> dict[str, int]:
         """SIGINT every node (or those named in ``only``), wait up to ``timeout`` s, then
-        SIGTERM, then SIGKILL."""
+        SIGTERM, then SIGKILL. A node stops in well under a second on an idle machine; on a
+        loaded one Fast DDS's teardown alone has taken several seconds."""
         procs = [p for p in self.procs if only is None or p.name in only]
         for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 2.0),
                           (signal.SIGKILL, 2.0)):
