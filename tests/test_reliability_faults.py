@@ -103,7 +103,9 @@ def test_lockstep_guidance_restart_resumes_exactly(tmp_path: Path, domain_id: in
     # kill mid-run on the guidance's own progress (its state file): the probe may lag, and
     # what a killed publisher sent but a reader had not yet taken can die with it (Fast DDS
     # shares the writer's memory), so the probe's record of the first guidance may have gaps
-    probe.spin_until(lambda: saved_step() >= 100, what="the guidance past step 100",
+    # (step 300, not earlier: on a loaded machine the recorder has been seen to match the
+    # guidance's cmd_vel writer only after 1 s, and a killed writer's history dies with it)
+    probe.spin_until(lambda: saved_step() >= 300, what="the guidance past step 300",
                      procs=[*procs.values(), recorder])
     _kill(procs["guidance"])
     k_saved = saved_step()
