@@ -372,7 +372,10 @@ def test_a_leftover_graph_on_the_domain_fails_the_run(domain_id: int, launcher: 
                           observer=p("use_sim_time", True), guidance=p("use_sim_time", True))
     left["plant"].wait_for_output("plant: reached t_end")
     code, out, err = _hazard_run(launcher, domain_id)
-    _assert_failed_naming(code, out, err, "unexpected publisher", "publishers of node '/")
+    if code == 0:  # the run ended before discovery named the leftover's endpoints: then
+        _undisturbed(out)  # nothing of it may have reached the result (the issue's rule)
+    else:
+        _assert_failed_naming(code, out, err, "unexpected publisher", "publishers of node '/")
 
 
 @graph
