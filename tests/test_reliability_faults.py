@@ -78,7 +78,7 @@ def _scenario(tmp: Path, t_end: float, policy: str) -> Path:
 
 def test_lockstep_guidance_restart_resumes_exactly(tmp_path: Path, domain_id: int,
                                                     launcher: Launcher, probe: Probe) -> None:
-    scn_path = _scenario(tmp_path, 10.0, "binary")  # the paper's run: averse, then dead
+    scn_path = _scenario(tmp_path, 20.0, "binary")  # the paper's run: averse, then dead
     scn = load_scenario(str(scn_path))
     state = tmp_path / "guidance_state.json"
     health = Health(probe)
@@ -102,11 +102,15 @@ def test_lockstep_guidance_restart_resumes_exactly(tmp_path: Path, domain_id: in
 
     # kill mid-run on the guidance's own progress (its state file): the probe may lag, and
     # what a killed publisher sent but a reader had not yet taken can die with it (Fast DDS
-    # shares the writer's memory), so the probe's record of the first guidance may have gaps
-    # (step 300, not earlier: on a loaded machine the recorder has been seen to match the
-    # guidance's cmd_vel writer only after 1 s, and a killed writer's history dies with it)
-    probe.spin_until(lambda: saved_step() >= 300, what="the guidance past step 300",
-                     procs=[*procs.values(), recorder])
+    # shares the writer's memory), so the probe's record of the first guidance may have gaps.
+    # Not before the recorder has the first guidance's commands: on a loaded CI machine it
+    # matched the cmd_vel writer only after 3 s, and a killed writer's history dies with it.
+    recorded = [f"first message on {t}" for t in (Topics.cmd_vel(scn.sensors[0].name),
+                                                  Topics.OBSERVER_ERROR)]
+    probe.spin_until(lambda: saved_step() >= 300 and all(r in recorder.output()
+                                                         for r in recorded),
+                     60, "the guidance past step 300 and the recorder holding its commands",
+                     [*procs.values(), recorder])
     _kill(procs["guidance"])
     k_saved = saved_step()
     procs["plant"].wait_for_output("no command for", timeout=20)

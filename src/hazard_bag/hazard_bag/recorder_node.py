@@ -207,6 +207,7 @@ class RecorderNode(Node):
                 data, info = got
                 if name not in self.first_data:
                     self.first_data[name] = bytes(data)
+                    self.get_logger().info(f"recorder: first message on {name}")
                 write(name, data, time.time_ns(), int(info.get("source_timestamp", 0)) or None)
                 n += 1
         if n:
