@@ -2,7 +2,7 @@
 
     hazard run [SCENARIO] [--policy binary|ternary|both] [--mode lockstep|realtime] [--rate R]
                [--duration S] [--sensors N] [--domain-id N] [--discovery-range R]
-               [--partition NAME|none] [--json] [--log-dir DIR]
+               [--partition NAME|none] [--namespace NS] [--json] [--log-dir DIR]
                [--record PATH [--compression none|zstd|lz4]]
 
 Starts hazard_plant, hazard_observer and hazard_guidance as separate OS processes with the
@@ -47,7 +47,7 @@ from hazard_core import footprint
 from hazard_core.errors import HazardCoreError
 from hazard_core.scenario import Scenario, load_scenario, scenario_from_dict
 from hazard_core.study import check_sampling, event_table, memory_budget, plot_problem, write_plot
-from hazard_msgs_py.names import Topics
+from hazard_msgs_py.names import Topics, validate_namespace
 
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -155,7 +155,10 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
 
     path = workdir / f"{policy}.yaml"
     path.write_text(yaml.safe_dump(scn.to_dict(), sort_keys=False))
-    common = ["-p", f"scenario:={path}"]
+    ns = validate_namespace(args.namespace)
+    clock = Topics.CLOCK if ns == "/" else f"{ns}/clock"  # the run's own sim time
+    remaps = ["-r", f"__ns:={ns}", *(["-r", f"{Topics.CLOCK}:={clock}"] if ns != "/" else [])]
+    common = [*remaps, "-p", f"scenario:={path}"]
     bag = record_path(args, policy)
     clock_listeners = 3 + (bag is not None)  # observer, guidance, monitor (+ recorder)
     strict = [*common, "-p", "peer_check:=fail"]  # a foreign publisher fails the run
@@ -171,7 +174,9 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     }
     nodes = list(NODES)
     if bag is not None:
-        topics = ", ".join(Topics.graph([s.name for s in scn.sensors]))
+        # the graph's names as they resolve (/clock: the recorder's remapped subscription)
+        topics = ", ".join(Topics.in_namespace(t, ns)
+                           for t in Topics.graph([s.name for s in scn.sensors]))
         params["recorder"] = [*common, "-p", f"output:={bag.resolve()}",
                               "-p", f"topics:=[{topics}]",
                               "-p", f"compression:={args.compression}"]
@@ -180,7 +185,7 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
                ROS_AUTOMATIC_DISCOVERY_RANGE=args.discovery_range)
     log_dir = Path(args.log_dir) / policy if args.log_dir else workdir / policy
     graph = NodeGraph(params, env, log_dir, nodes)
-    monitor = RunMonitor(scn)
+    monitor = RunMonitor(scn, namespace=ns, clock_topic=clock)
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
     t0 = time.monotonic()
@@ -345,6 +350,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "message with it); 'none' puts the run in the default partition, where "
                    "plain ROS tools (ros2 topic echo, rviz, Foxglove) and external vehicles "
                    "see it; a NAME lets tools given a profile with that partition join")
+    r.add_argument("--namespace", metavar="NS", default="/",
+                   help="run the whole graph under the ROS namespace NS (its topics become "
+                   "/NS/plant/field, /NS/<sensor>/cmd_vel, ... and its sim time /NS/clock; "
+                   "statuses on /diagnostics are named NS/...), so several graphs can share "
+                   "a domain and a partition (default: the root namespace)")
     r.add_argument("--json", action="store_true", help="print the JSON of hazard_core.study")
     r.add_argument("--log-dir", help="keep the nodes' logs here")
     r.add_argument("--plot", metavar="FILE.svg", help="also write mass and L2 error plots")
@@ -374,6 +384,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"hazard run: error: --partition {args.partition}: {problem}",
                   file=sys.stderr)
             return EXIT_USAGE
+    try:
+        args.namespace = validate_namespace(args.namespace)
+    except ValueError as exc:
+        print(f"hazard run: error: --namespace: {exc}", file=sys.stderr)
+        return EXIT_USAGE
     policies = ("binary", "ternary") if args.policy == "both" else (args.policy,)
     for policy in policies:
         bag = record_path(args, policy)

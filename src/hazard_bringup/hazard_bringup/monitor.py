@@ -38,7 +38,7 @@ from hazard_core.scenario import Scenario
 from hazard_core.simulation import sample_every
 from hazard_msgs_py import codecs, peers, qos
 from hazard_msgs_py.codecs import CodecError, SensorHealth
-from hazard_msgs_py.names import Topics
+from hazard_msgs_py.names import Topics, status_prefix
 from hazard_msgs_py.runtime import quiet_sub
 
 MASS_RTOL = 1e-9
@@ -119,10 +119,14 @@ def _same(a: float, b: float) -> bool:
 
 
 class RunMonitor(Node):
-    def __init__(self, scenario: Scenario, sample_period: float = 0.1) -> None:
+    def __init__(self, scenario: Scenario, sample_period: float = 0.1,
+                 namespace: str = "/", clock_topic: str = Topics.CLOCK) -> None:
         # An internal listener: no parameter services, no QoS-event handlers (less work per
-        # executor wake, which competes with the three nodes for the cores).
-        super().__init__("hazard_run_monitor", start_parameter_services=False)
+        # executor wake, which competes with the three nodes for the cores). It lives in the
+        # run's namespace and follows the run's clock (``clock_topic``: /clock remapped).
+        super().__init__("hazard_run_monitor", namespace=namespace,
+                         start_parameter_services=False)
+        self.status_prefix = status_prefix(self.get_namespace())
         self.scenario = scenario
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
@@ -141,16 +145,18 @@ class RunMonitor(Node):
         self.audit = MassAudit(scenario)
         self._diag_seen: dict[int, tuple[Any, ...]] = {}
         self._l2_seen: dict[int, tuple[float, float, float]] = {}
-        self.peers = peers.PeerCheck(peers.inputs(peers.MONITOR, self.names),
-                                     self.get_namespace())
+        rules = peers.resolved(peers.inputs(peers.MONITOR, self.names),
+                               lambda t: clock_topic if t == Topics.CLOCK
+                               else self.resolve_topic_name(t))
+        self.peers = peers.PeerCheck(rules, self.get_namespace())
         ev = {"event_callbacks": quiet_sub()}
         self.create_subscription(DiagnosticArray, Topics.DIAGNOSTICS, self._on_diag,
                                  qos.DIAGNOSTICS, **ev)
-        self.create_subscription(Vector3Stamped, Topics.OBSERVER_L2_ERROR, self._on_l2,
-                                 qos.STREAM, **ev)
-        self.create_subscription(Clock, Topics.CLOCK, self._on_clock, qos.CLOCK, **ev)
+        self.create_subscription(Vector3Stamped, Topics.relative(Topics.OBSERVER_L2_ERROR),
+                                 self._on_l2, qos.STREAM, **ev)
+        self.create_subscription(Clock, clock_topic, self._on_clock, qos.CLOCK, **ev)
         for n in self.names:
-            self.create_subscription(PointCloud2, Topics.measurement(n),
+            self.create_subscription(PointCloud2, Topics.relative(Topics.measurement(n)),
                                      lambda msg, n=n: self._on_measurement(n, msg),
                                      qos.LOCKSTEP, **ev)
         self.check_peers()
@@ -226,7 +232,7 @@ class RunMonitor(Node):
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
         try:
-            healths = codecs.decode_diagnostics(msg)
+            healths = codecs.decode_diagnostics(msg, self.status_prefix)
             stamp = codecs.ns_from_stamp(msg.header.stamp)
         except CodecError:
             self.bad += 1

@@ -44,7 +44,7 @@ from hazard_core.policy import Mode
 from hazard_core.scenario import Scenario
 from hazard_msgs_py import codecs, peers, qos, validate
 from hazard_msgs_py.codecs import FieldData, Measurement, SensorHealth
-from hazard_msgs_py.names import Topics
+from hazard_msgs_py.names import Topics, status_prefix
 from hazard_msgs_py.runtime import (
     ConfigError,
     NodeFailedError,
@@ -58,6 +58,8 @@ from hazard_msgs_py.runtime import (
 from hazard_msgs_py.sync import StampSync
 
 ERROR = "/error"
+
+rel = Topics.relative  # every endpoint is relative to the node's namespace
 
 
 class StateFile:
@@ -115,19 +117,20 @@ class GuidanceNode(Node):
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
         self.sync: StampSync[Measurement | FieldData] = StampSync([*self.names, ERROR])
-        self.pub_cmd = [self.create_publisher(TwistStamped, Topics.cmd_vel(n), qos.LOCKSTEP,
+        self.pub_cmd = [self.create_publisher(TwistStamped, rel(Topics.cmd_vel(n)), qos.LOCKSTEP,
                                               event_callbacks=quiet_pub()) for n in self.names]
-        self.pub_diag = self.create_publisher(DiagnosticArray, Topics.DIAGNOSTICS,
+        self.pub_diag = self.create_publisher(DiagnosticArray, rel(Topics.DIAGNOSTICS),
                                               qos.DIAGNOSTICS, event_callbacks=quiet_pub())
         for n in self.names:
-            self.create_subscription(PointCloud2, Topics.measurement(n),
+            self.create_subscription(PointCloud2, rel(Topics.measurement(n)),
                                      lambda msg, n=n: self._on_measurement(n, msg), qos.LOCKSTEP,
                                      event_callbacks=quiet_sub())
-        self.create_subscription(PointCloud2, Topics.OBSERVER_ERROR, self._on_error, qos.FIELDS,
-                                 event_callbacks=quiet_sub())
+        self.create_subscription(PointCloud2, rel(Topics.OBSERVER_ERROR), self._on_error,
+                                 qos.FIELDS, event_callbacks=quiet_sub())
         self.expected = validate.Expected.from_scenario(scenario, self.mesh.x_nodes,
                                                         self.mesh.y_nodes)
         self.meters = dict(zip(self.names, self.core.meters, strict=True))
+        self.status_prefix = status_prefix(self.get_namespace())  # graphs share /diagnostics
         self.reporter = RejectionReporter(self, "guidance", lambda: self.sync.last_done or 0,
                                           publisher=self.pub_diag)
         self.intake = validate.SyncIntake(self.sync, self.dt_ns, lambda: sim_now_ns(self),
@@ -212,7 +215,7 @@ class GuidanceNode(Node):
                 events[name].append((ev.t, ev.mode.value, ev.m))
             healths = [SensorHealth(h.name, h.mode.value, h.mass, h.m_thresh, h.m_max,
                                     tuple(events[h.name])) for h in out.health]
-            self.pub_diag.publish(codecs.encode_diagnostics(healths, stamp))
+            self.pub_diag.publish(codecs.encode_diagnostics(healths, stamp, self.status_prefix))
             if self.state is not None:  # after publishing: a crash in between recomputes k
                 self.state.save(self.core.state())
             for name, ev in out.events:

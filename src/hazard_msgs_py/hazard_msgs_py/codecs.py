@@ -727,10 +727,10 @@ class SensorHealth:
         return _LEVELS[self.mode]
 
 
-def _status(health: SensorHealth) -> DiagnosticStatus:
+def _status(health: SensorHealth, prefix: str) -> DiagnosticStatus:
     status = DiagnosticStatus()
     status.level = health.level
-    status.name = DIAGNOSTIC_PREFIX + health.sensor
+    status.name = prefix + DIAGNOSTIC_PREFIX + health.sensor
     status.hardware_id = health.sensor
     status.message = (
         f"{health.mode}: mass {health.mass:.3g} of {health.m_max:.3g} "
@@ -748,10 +748,12 @@ def _status(health: SensorHealth) -> DiagnosticStatus:
     return status
 
 
-def encode_diagnostics(healths: Sequence[SensorHealth], stamp_ns: int) -> DiagnosticArray:
+def encode_diagnostics(healths: Sequence[SensorHealth], stamp_ns: int,
+                       prefix: str = "") -> DiagnosticArray:
     """Encode sensor healths as a ``diagnostic_msgs/DiagnosticArray``, one status per sensor.
 
-    Each status: name ``"hazard_guidance/<sensor>"``, hardware_id ``<sensor>``, level from
+    Each status: name ``prefix + "hazard_guidance/<sensor>"`` (``prefix``: the graph's
+    namespace, :func:`hazard_msgs_py.names.status_prefix`), hardware_id ``<sensor>``, level from
     :attr:`SensorHealth.level`, message e.g. ``"averse: mass 3.61 of 5 (28% life left)"``, and
     KeyValues mass, m_thresh, m_max, mode, life_left (floats as ``repr``, so they round-trip
     exactly).
@@ -765,14 +767,16 @@ def encode_diagnostics(healths: Sequence[SensorHealth], stamp_ns: int) -> Diagno
         raise CodecError(f"diagnostics name sensor(s) {duplicates} more than once")
     msg = DiagnosticArray()
     msg.header = _header(stamp_ns, "")
-    msg.status = [_status(h) for h in healths]
+    msg.status = [_status(h, prefix) for h in healths]
     return msg
 
 
-def decode_diagnostics(msg: DiagnosticArray) -> list[SensorHealth]:
-    """Decode the ``hazard_guidance/*`` statuses of a DiagnosticArray, in message order.
+def decode_diagnostics(msg: DiagnosticArray, prefix: str = "") -> list[SensorHealth]:
+    """Decode the ``prefix + "hazard_guidance/*"`` statuses of a DiagnosticArray, in message
+    order (``prefix``: the graph's namespace, :func:`hazard_msgs_py.names.status_prefix`).
 
-    Statuses with other names (other publishers on /diagnostics) are ignored.
+    Statuses with other names (other publishers on /diagnostics, other namespaces' graphs)
+    are ignored.
 
     Raises:
         CodecError: a hazard_guidance status lacks a key, has an unparsable or out-of-range
@@ -781,7 +785,7 @@ def decode_diagnostics(msg: DiagnosticArray) -> list[SensorHealth]:
     healths: list[SensorHealth] = []
     for status in msg.status:
         name = str(status.name)
-        if not name.startswith(DIAGNOSTIC_PREFIX):
+        if not name.startswith(prefix + DIAGNOSTIC_PREFIX):
             continue
         values = {str(kv.key): str(kv.value) for kv in status.values}
         missing = [k for k in ("mode", "mass", "m_thresh", "m_max") if k not in values]
@@ -810,7 +814,7 @@ def decode_diagnostics(msg: DiagnosticArray) -> list[SensorHealth]:
             if mode_s not in Modes.ALL:
                 raise CodecError(f"diagnostic status {name!r} event mode {mode_s!r} unknown")
         health = SensorHealth(
-            sensor=name[len(DIAGNOSTIC_PREFIX) :],
+            sensor=name[len(prefix) + len(DIAGNOSTIC_PREFIX) :],
             mode=values["mode"],
             mass=numbers["mass"],
             m_thresh=numbers["m_thresh"],

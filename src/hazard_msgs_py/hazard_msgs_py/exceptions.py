@@ -24,9 +24,10 @@ class CodecError(HazardMsgsError, ValueError):
 
 
 class InvalidNameError(HazardMsgsError, ValueError):
-    """A sensor name does not follow the ROS name-token rule ``[A-Za-z][A-Za-z0-9_]*``."""
+    """A sensor name (or namespace) does not follow the ROS name-token rule
+    ``[A-Za-z][A-Za-z0-9_]*``."""
 
-    def __init__(self, value: object, rule: str) -> None:
+    def __init__(self, value: object, rule: str, what: str = "sensor name") -> None:
         self.value = value
         self.rule = rule
-        super().__init__(f"invalid sensor name {value!r}: {rule}")
+        super().__init__(f"invalid {what} {value!r}: {rule}")

@@ -1,8 +1,16 @@
 """Topic names, frame ids, message type names and health modes: the names of the contract.
 
-All topic names are absolute (start with ``/``), so remapping is done with ROS remapping rules,
-not by editing code. Per-sensor names are built from a sensor name that must be a single ROS
-name token, ``[A-Za-z][A-Za-z0-9_]*`` (e.g. ``"s1"``, ``"uav_2"``).
+:class:`Topics` gives each topic's name as it resolves in the root namespace (``/plant/field``):
+the name bags, tests and the README use. Nodes create their endpoints with
+:meth:`Topics.relative` (``plant/field``), so a graph started under a namespace
+(``-r __ns:=/robot1``, ``hazard run --namespace robot1``) has its own ``/robot1/plant/field``,
+and remapping is done with ROS remapping rules, not by editing code. Only ``/clock`` and
+``/diagnostics`` stay absolute, by ROS convention; graphs that share a domain and a partition
+keep their sim times apart by remapping ``/clock`` (``-r /clock:=/robot1/clock``, which
+``hazard run --namespace`` does) and tell their statuses on ``/diagnostics`` apart by the
+namespace prefix of the status names (:func:`status_prefix`). Per-sensor names are built from a
+sensor name that must be a single ROS name token, ``[A-Za-z][A-Za-z0-9_]*`` (e.g. ``"s1"``,
+``"uav_2"``).
 
 This module is pure Python: it imports neither ``rclpy`` nor any message package.
 """
@@ -15,7 +23,8 @@ from typing import Final
 
 from hazard_msgs_py.exceptions import InvalidNameError
 
-__all__ = ["Frames", "Modes", "MsgTypes", "Topics", "validate_sensor_name"]
+__all__ = ["Frames", "Modes", "MsgTypes", "Topics", "status_prefix", "validate_namespace",
+           "validate_sensor_name"]
 
 _TOKEN_RULE: Final = "must match [A-Za-z][A-Za-z0-9_]* (a ROS name token)"
 _TOKEN_RE: Final = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
@@ -33,6 +42,34 @@ def validate_sensor_name(sensor: str) -> str:
     if _TOKEN_RE.fullmatch(sensor) is None:
         raise InvalidNameError(sensor, _TOKEN_RULE)
     return sensor
+
+
+_NAMESPACE_RULE: Final = ("must be '/' or '/'-separated tokens matching [A-Za-z][A-Za-z0-9_]* "
+                         "(e.g. 'robot1' or '/fleet/robot1')")
+
+
+def validate_namespace(namespace: str) -> str:
+    """The absolute form of a ROS namespace: ``"robot1"`` -> ``"/robot1"``, ``""`` or ``"/"``
+    -> ``"/"``.
+
+    Raises:
+        InvalidNameError (a ValueError): not a str, or a token that is not a ROS name token.
+    """
+    if not isinstance(namespace, str):
+        raise InvalidNameError(namespace, f"must be a str, got {type(namespace).__name__}",
+                               "namespace")
+    tokens = namespace.strip("/").split("/") if namespace.strip("/") else []
+    if any(_TOKEN_RE.fullmatch(t) is None for t in tokens) or "//" in namespace:
+        raise InvalidNameError(namespace, _NAMESPACE_RULE, "namespace")
+    return "/" + "/".join(tokens)
+
+
+def status_prefix(namespace: str) -> str:
+    """What a graph under ``namespace`` puts before its status names on ``/diagnostics``:
+    ``""`` in the root namespace (the names of every earlier bag), ``"robot1/"`` under
+    ``/robot1``."""
+    ns = validate_namespace(namespace)
+    return "" if ns == "/" else ns[1:] + "/"
 
 
 class Frames:
@@ -64,6 +101,25 @@ class Topics:
     DIAGNOSTICS: Final = "/diagnostics"
     """Sensor health (``diagnostic_msgs/msg/DiagnosticArray``), one status per sensor."""
 
+    ABSOLUTE: Final = (CLOCK, DIAGNOSTICS)
+    """The topics that stay absolute under a namespace, by ROS convention."""
+
+    @staticmethod
+    def relative(name: str) -> str:
+        """The name a node creates its endpoint with: ``"/plant/field"`` -> ``"plant/field"``
+        (resolved in the node's namespace); ``/clock`` and ``/diagnostics`` stay absolute."""
+        return name if name in Topics.ABSOLUTE or not name.startswith("/") else name[1:]
+
+    @staticmethod
+    def in_namespace(name: str, namespace: str) -> str:
+        """The absolute name of topic ``name`` (as :class:`Topics` gives it) for a graph under
+        ``namespace``: ``("/plant/field", "/robot1")`` -> ``"/robot1/plant/field"``. Without
+        remapping; /clock and /diagnostics are unchanged."""
+        ns = validate_namespace(namespace)
+        if name in Topics.ABSOLUTE or ns == "/":
+            return name
+        return ns + "/" + Topics.relative(name)
+
     @staticmethod
     def cmd_vel(sensor: str) -> str:
         """``"/<sensor>/cmd_vel"``: commanded map-frame velocity (TwistStamped, m/s)."""
@@ -86,11 +142,27 @@ class Topics:
         return (m.group(1), m.group(2)) if m else None
 
     @staticmethod
+    def contract_name(name: str) -> str | None:
+        """The topic of the contract that absolute ``name`` is, under whatever namespace:
+        ``"/robot1/observer/error"`` -> ``"/observer/error"``, ``"/robot1/clock"`` (a remapped
+        clock) -> ``"/clock"``; None for a name that is no topic of the contract."""
+        parts = name.split("/")
+        for i in range(1, len(parts)):
+            tail = "/" + "/".join(parts[i:])
+            if tail in _FIXED_TYPES or Topics.sensor_of(tail):
+                return tail
+        return None
+
+    @staticmethod
     def type_of(name: str) -> str | None:
-        """The type (``pkg/msg/Type``) of a topic of the contract, None for any other."""
-        if name in _FIXED_TYPES:
-            return _FIXED_TYPES[name]
-        per_sensor = Topics.sensor_of(name)
+        """The type (``pkg/msg/Type``) of a topic of the contract, under any namespace
+        (:meth:`contract_name`), None for any other."""
+        base = Topics.contract_name(name)
+        if base is None:
+            return None
+        if base in _FIXED_TYPES:
+            return _FIXED_TYPES[base]
+        per_sensor = Topics.sensor_of(base)
         return _SENSOR_TYPES[per_sensor[1]] if per_sensor else None
 
     @staticmethod

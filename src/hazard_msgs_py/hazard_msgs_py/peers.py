@@ -32,13 +32,13 @@ timer that polls a node's graph and reports through the node's
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Final, Protocol
 
 from hazard_msgs_py.names import Topics
 
 __all__ = ["MODES", "PLAYER", "POLL_S", "Endpoint", "PeerCheck", "PeerProblem", "Rule",
-           "check_topic", "graph_publishers", "inputs"]
+           "check_topic", "graph_publishers", "inputs", "resolved"]
 
 PLANT: Final = "plant"
 OBSERVER: Final = "observer"
@@ -90,6 +90,9 @@ class Rule:
     topic: str
     sources: tuple[str, ...]
     stand_in: str | None = None
+    shared: bool = False
+    """A topic every graph on the domain publishes (``/diagnostics``, absolute by convention):
+    publishers of nodes in other namespaces are other graphs' and are not checked."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -150,7 +153,7 @@ def inputs(node: str, sensors: Sequence[str], sim_time: bool = True) -> tuple[Ru
     """
     pubs = graph_publishers(sensors)
     if node == MONITOR:
-        return tuple(Rule(t, src) for t, src in pubs.items())
+        return tuple(Rule(t, src, shared=t == Topics.DIAGNOSTICS) for t, src in pubs.items())
     if node == PLANT:
         topics = [Topics.cmd_vel(s) for s in sensors]
     elif node == OBSERVER:
@@ -163,6 +166,12 @@ def inputs(node: str, sensors: Sequence[str], sim_time: bool = True) -> tuple[Ru
     if sim_time and node != PLANT:
         topics.append(Topics.CLOCK)
     return tuple(Rule(t, pubs[t], PLAYER) for t in topics)
+
+
+def resolved(rules: Iterable[Rule], resolve: Callable[[str], str]) -> tuple[Rule, ...]:
+    """The rules with each topic as the node resolves it (its namespace and remapping rules:
+    ``Node.resolve_topic_name`` of :meth:`Topics.relative`), the name the graph lists."""
+    return tuple(replace(r, topic=resolve(Topics.relative(r.topic))) for r in rules)
 
 
 def check_topic(rule: Rule, endpoints: Iterable[Endpoint],
@@ -183,6 +192,8 @@ def check_topic(rule: Rule, endpoints: Iterable[Endpoint],
         if ep.node == UNKNOWN_NODE:
             unidentified += 1
             continue
+        if rule.shared and (ep.namespace.rstrip("/") or "/") != ns:
+            continue  # another graph's status on the shared /diagnostics
         if ep.node not in allowed or (ep.namespace.rstrip("/") or "/") != ns:
             problems.append(PeerProblem(rule.topic, "foreign", ep, expected=rule.sources))
             continue
@@ -251,7 +262,7 @@ class PeerWatch:
         if mode not in MODES:
             raise ValueError(f"peer_check {mode!r}: allowed {', '.join(MODES)}")
         self.mode = mode
-        self.check = PeerCheck(rules, node.get_namespace())
+        self.check = PeerCheck(resolved(rules, node.resolve_topic_name), node.get_namespace())
         self._node = node
         self._reporter = reporter
         self._failure = failure

@@ -79,6 +79,7 @@ def for_topic(name: str) -> QoSProfile | None:
     fixed = {Topics.CLOCK: CLOCK, Topics.PLANT_FIELD: FIELDS, Topics.OBSERVER_ESTIMATE: FIELDS,
              Topics.OBSERVER_ERROR: FIELDS, Topics.OBSERVER_L2_ERROR: STREAM,
              Topics.DIAGNOSTICS: DIAGNOSTICS}
+    name = Topics.contract_name(name) or name  # under any namespace
     if name in fixed:
         return fixed[name]
     return LOCKSTEP if Topics.sensor_of(name) else None

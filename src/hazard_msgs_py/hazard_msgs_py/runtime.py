@@ -50,7 +50,7 @@ from hazard_core.errors import HazardCoreError, ScenarioError
 from hazard_core.scenario import Scenario
 from hazard_msgs_py import qos
 from hazard_msgs_py.exceptions import HazardMsgsError
-from hazard_msgs_py.names import Topics
+from hazard_msgs_py.names import Topics, status_prefix
 from hazard_msgs_py.node_status import RejectionCounter
 from hazard_msgs_py.params import ParameterError, node_parameters, resolve, spec_for
 from hazard_msgs_py.validate import Rejection
@@ -152,7 +152,7 @@ class RejectionReporter:
 
     def __init__(self, node: Node, name: str, stamp_ns: Callable[[], int],
                  publisher: Publisher | None = None, period_s: float = 0.5) -> None:
-        self.counter = RejectionCounter(name)
+        self.counter = RejectionCounter(status_prefix(node.get_namespace()) + name)
         self._node = node
         self._stamp_ns = stamp_ns
         self._pub = publisher if publisher is not None else node.create_publisher(

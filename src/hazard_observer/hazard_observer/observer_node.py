@@ -40,6 +40,8 @@ from hazard_msgs_py.sync import StampSync
 
 FIELD = "/field"
 
+rel = Topics.relative  # every endpoint is relative to the node's namespace
+
 
 class ObserverNode(Node):
     def __init__(self) -> None:
@@ -52,17 +54,18 @@ class ObserverNode(Node):
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
         self.sync: StampSync[Measurement | FieldData] = StampSync([*self.names, FIELD])
         ev = {"event_callbacks": quiet_pub()}
-        self.pub_est = self.create_publisher(PointCloud2, Topics.OBSERVER_ESTIMATE, qos.FIELDS,
+        self.pub_est = self.create_publisher(PointCloud2, rel(Topics.OBSERVER_ESTIMATE),
+                                             qos.FIELDS, **ev)
+        self.pub_err = self.create_publisher(PointCloud2, rel(Topics.OBSERVER_ERROR), qos.FIELDS,
                                              **ev)
-        self.pub_err = self.create_publisher(PointCloud2, Topics.OBSERVER_ERROR, qos.FIELDS, **ev)
-        self.pub_l2 = self.create_publisher(Vector3Stamped, Topics.OBSERVER_L2_ERROR, qos.STREAM,
-                                            **ev)
+        self.pub_l2 = self.create_publisher(Vector3Stamped, rel(Topics.OBSERVER_L2_ERROR),
+                                            qos.STREAM, **ev)
         for n in self.names:
-            self.create_subscription(PointCloud2, Topics.measurement(n),
+            self.create_subscription(PointCloud2, rel(Topics.measurement(n)),
                                      lambda msg, n=n: self._on_measurement(n, msg), qos.LOCKSTEP,
                                      event_callbacks=quiet_sub())
-        self.create_subscription(PointCloud2, Topics.PLANT_FIELD, self._on_field, qos.FIELDS,
-                                 event_callbacks=quiet_sub())
+        self.create_subscription(PointCloud2, rel(Topics.PLANT_FIELD), self._on_field,
+                                 qos.FIELDS, event_callbacks=quiet_sub())
         self.expected = validate.Expected.from_scenario(scenario, self.mesh.x_nodes,
                                                         self.mesh.y_nodes)
         self.dead: set[str] = set()

@@ -53,6 +53,8 @@ from hazard_msgs_py.validate import Reasons, Rejection
 
 MAX_CATCH_UP = 10  # realtime: at most this many steps per timer tick
 
+rel = Topics.relative  # every endpoint is relative to the node's namespace
+
 
 class PlantNode(Node):
     def __init__(self) -> None:
@@ -73,17 +75,18 @@ class PlantNode(Node):
         mesh = self.core.disc.mesh
         self._x_nodes, self._y_nodes = mesh.x_nodes, mesh.y_nodes
         ev = {"event_callbacks": quiet_pub()}
-        self.pub_clock = self.create_publisher(Clock, Topics.CLOCK, qos.CLOCK, **ev)
-        self.pub_field = self.create_publisher(PointCloud2, Topics.PLANT_FIELD, qos.FIELDS, **ev)
-        self.pub_meas = [self.create_publisher(PointCloud2, Topics.measurement(n), qos.LOCKSTEP,
-                                               **ev) for n in self.names]
-        self.pub_odom = [self.create_publisher(Odometry, Topics.odom(n), qos.LOCKSTEP, **ev)
+        self.pub_clock = self.create_publisher(Clock, rel(Topics.CLOCK), qos.CLOCK, **ev)
+        self.pub_field = self.create_publisher(PointCloud2, rel(Topics.PLANT_FIELD), qos.FIELDS,
+                                               **ev)
+        self.pub_meas = [self.create_publisher(PointCloud2, rel(Topics.measurement(n)),
+                                               qos.LOCKSTEP, **ev) for n in self.names]
+        self.pub_odom = [self.create_publisher(Odometry, rel(Topics.odom(n)), qos.LOCKSTEP, **ev)
                          for n in self.names]
         # Latest command per sensor: (stamp ns, vx, vy); lockstep keeps them by stamp.
         self._latest: list[tuple[int, float, float] | None] = [None] * len(self.names)
         self._by_stamp: list[dict[int, tuple[float, float]]] = [{} for _ in self.names]
         self._cmd_subs = [
-            self.create_subscription(TwistStamped, Topics.cmd_vel(n),
+            self.create_subscription(TwistStamped, rel(Topics.cmd_vel(n)),
                                      lambda msg, i=i: self._on_cmd(i, msg), qos.LOCKSTEP,
                                      event_callbacks=quiet_sub())
             for i, n in enumerate(self.names)]
