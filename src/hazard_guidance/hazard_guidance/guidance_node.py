@@ -49,6 +49,7 @@ from hazard_msgs_py.runtime import (
     ConfigError,
     NodeFailedError,
     RejectionReporter,
+    WaitNotice,
     configure,
     quiet_pub,
     quiet_sub,
@@ -145,6 +146,9 @@ class GuidanceNode(Node):
         self.catching_up = False
         self.newest_reading = -1
         resumed = self._resume()
+        self.waiting = WaitNotice(self, "guidance", self.sync, {
+            **{n: self.resolve_topic_name(rel(Topics.measurement(n))) for n in self.names},
+            ERROR: self.resolve_topic_name(rel(Topics.OBSERVER_ERROR))})
         self.get_logger().info(
             f"guidance: {len(self.names)} sensor(s), policy {scenario.guidance.policy}"
             + (f"; {resumed}" if resumed else ""))
@@ -167,7 +171,7 @@ class GuidanceNode(Node):
         if saved is None:
             return f"keeping its state in {self.state.path}"
         self.core.restore(saved)
-        self.sync.last_done = self.core.k * self.dt_ns  # older stamps are history: skip
+        self.sync.skip_to(self.core.k * self.dt_ns)  # older stamps are history
         self.catching_up = True
         masses = ", ".join(f"{h} m = {st['m']:.4g} ({st['mode']})"
                            for h, st in saved["sensors"].items())

@@ -185,6 +185,33 @@ class RejectionReporter:
             self._timer.cancel()  # type: ignore[no-untyped-call]
 
 
+class WaitNotice:
+    """Says what a node waits for instead of waiting silently: every ``period_s`` of wall time
+    without a completed stamp, one log line naming the topics the oldest pending stamp of
+    ``sync`` still lacks (``topics``: sync key -> topic as the node resolved it) and how long
+    nothing was completed. Quiet while stamps complete; costs one steady timer."""
+
+    def __init__(self, node: Node, who: str, sync: Any, topics: dict[str, str],
+                 period_s: float = 5.0) -> None:
+        self._node, self._who, self._sync, self._topics = node, who, sync, topics
+        self._period = period_s
+        self._last = sync.last_done
+        self._waited = 0.0
+        self._timer = node.create_timer(period_s, self._tick,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _tick(self) -> None:
+        if self._sync.last_done != self._last:
+            self._last, self._waited = self._sync.last_done, 0.0
+            return
+        self._waited += self._period
+        missing = [self._topics.get(k, k) for k in self._sync.missing()]
+        at = ("no stamp completed yet" if self._last is None
+              else f"last completed t = {self._last / 1e9:g} s")
+        self._node.get_logger().warning(  # type: ignore[no-untyped-call]
+            f"{self._who}: waiting {self._waited:g} s for {', '.join(missing)} ({at})")
+
+
 def params_file_problem(path: str) -> str | None:
     """Why a --params-file cannot be used (one line), or None if it reads as a YAML mapping."""
     try:

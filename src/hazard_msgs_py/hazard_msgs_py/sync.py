@@ -66,6 +66,20 @@ class StampSync(Generic[T]):
         got = self._pending.get(stamp_ns)
         return got is not None and key in got
 
+    def skip_to(self, stamp_ns: int) -> None:
+        """Treat every stamp up to ``stamp_ns`` as done (a restarted node resuming after
+        ``stamp_ns``): their messages, replayed history, are dropped."""
+        self.last_done = stamp_ns if self.last_done is None else max(self.last_done, stamp_ns)
+        for old in [st for st in self._pending if st <= stamp_ns]:
+            del self._pending[old]
+
+    def missing(self) -> list[str]:
+        """The keys the oldest pending stamp still lacks (sorted); every key when nothing is
+        pending: what the node is waiting for."""
+        if not self._pending:
+            return sorted(self.keys)
+        return sorted(self.keys - self._pending[min(self._pending)].keys())
+
     @property
     def pending(self) -> int:
         return len(self._pending)

@@ -30,6 +30,7 @@ from hazard_msgs_py.names import Topics
 from hazard_msgs_py.runtime import (
     NodeFailedError,
     RejectionReporter,
+    WaitNotice,
     configure,
     quiet_pub,
     quiet_sub,
@@ -77,6 +78,9 @@ class ObserverNode(Node):
         self.peers = peers.PeerWatch(self, peers.inputs("observer", self.names, sim_time),
                                      str(settings["peer_check"]), self.reporter,
                                      NodeFailedError)
+        self.waiting = WaitNotice(self, "observer", self.sync, {
+            **{n: self.resolve_topic_name(rel(Topics.measurement(n))) for n in self.names},
+            FIELD: self.resolve_topic_name(rel(Topics.PLANT_FIELD)) + " (the true field)"})
         self.get_logger().info(f"observer: {self.core.disc.n} states, {len(self.names)} sensor(s)")
 
     def _on_measurement(self, name: str, msg: PointCloud2) -> None:
