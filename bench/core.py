@@ -1,18 +1,21 @@
 """Benchmark of the numerical core: one simulation step, the sparse solve, a large scenario.
 
-Run from the repository root (no install needed; ``src/hazard_core`` is put on ``sys.path`` when
-``hazard_core`` is not importable)::
+Run from the repository root (no install needed; ``src/hazard_core``, ``src/hazard_msgs_py`` and
+``src/hazard_bringup`` are put on ``sys.path`` when not importable; nothing imports ROS)::
 
     python bench/core.py            # table + one JSON line (the last line of the output)
     python bench/core.py --profile  # also a cProfile of the paper step, per-step microseconds
 
 A *step* is one iteration of the loop in :func:`hazard_core.simulation.simulate`: the plant's
-measurements and true field, ``Observer.update``, ``Guidance.update`` and ``Plant.step``.
+measurements, ``Observer.update`` with the true field (as dofs, as ``simulate`` passes it),
+``Guidance.update`` and ``Plant.step``.
 
 * paper: ``load_scenario("paper")`` (ternary, 21 x 21 elements, 400 dofs, one Dirac sensor).
-  A throw-away loop of ``--warmup`` steps warms the interpreter and the allocator; then a
-  fresh loop runs steps k = 0..N and steps 1..N are timed one by one with
-  ``time.perf_counter_ns`` (k = 0 is the observer's reset). N = 1000 is the paper's horizon.
+  Two throw-away loops of ``--warmup`` steps warm the interpreter and the allocator; then a
+  fresh loop runs steps k = 0..N+1 and steps 2..N+1 are timed one by one with
+  ``time.perf_counter_ns`` in 10 chunks (k = 0 is the observer's reset, k = 1 BDF2's
+  backward-Euler start). N = 1000 is the paper's horizon. ``paper_step_best_us`` is the
+  smallest chunk median, the figure least touched by other jobs on a loaded machine.
 * large: the paper PDE on 100 x 100 elements (9801 dofs) with 8 interior Dirac sensors
   ``sensor_0..sensor_7`` on a 4 x 2 grid. It runs in a fresh subprocess so that its peak RSS
   (``ru_maxrss``) is its own: ``--large-warmup`` untimed steps, then ``--large-steps`` timed.
@@ -27,6 +30,13 @@ measurements and true field, ``Observer.update``, ``Guidance.update`` and ``Plan
   a tenth as many steps (``kalman_dense_step_us``).
 * solve: one ``splu(...).solve(b)`` of the main implicit matrix (BDF2: 1.5 M + dt A) of the
   same scenario, timed one by one the same way; ``step_to_solve_ratio`` = paper step / solve.
+  Also the core's own solve of it (``Factorization.solve``: two BLAS triangular sweeps) and
+  LAPACK ``dgbtrs``; ``step_in_core_solves`` = paper step / core solve (the floor is ~2).
+* baseline (same run): a second paper loop, interleaved chunk by chunk with the first, whose
+  single solves go through ``dgbtrs`` (``Factorization.split_sweeps = False``, the path before
+  issue 12; the same bits, checked): ``paper_step_dgbtrs_us`` and ``paper_step_vs_dgbtrs``.
+* sensors16: ``bench/load.py``'s 16 sensors on 60 x 60 elements (binary policy) stepped
+  in-process by the same loop: ``sensors16_inprocess_step_ms``.
 
 Figures are medians (plus p90) of per-step times; the garbage collector stays enabled, as in
 a real run. The last output line is a JSON object with every figure and goal flag.
@@ -50,20 +60,26 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+# not installed: the source tree (pure Python; hazard_bringup.cli only for with_sensors)
 if importlib.util.find_spec("hazard_core") is None:
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "hazard_core"))
+if importlib.util.find_spec("hazard_msgs_py") is None:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "hazard_msgs_py"))
+if importlib.util.find_spec("hazard_bringup") is None:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src" / "hazard_bringup"))
 
 import numpy as np
 import scipy
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from hazard_bringup.cli import with_sensors  # no ROS import: the scenario of bench/load.py
 from hazard_core.galerkin import Discretization
 from hazard_core.guidance import Guidance
 from hazard_core.observer import Observer
 from hazard_core.plant import Plant, sensor_stencil
 from hazard_core.scenario import Scenario, load_scenario
-from hazard_core.stepper import Injection
+from hazard_core.stepper import Factorization, Injection
 from report import rounded, table  # bench/report.py (the script's folder is on sys.path)
 
 GOALS = {  # figure -> (goal, unit); every goal is an upper bound
@@ -97,7 +113,7 @@ class Loop:
         plant, k = self.plant, self.k
         t0 = clock()
         meas = plant.measurements()
-        truth = plant.field()
+        truth = plant.u  # as simulate: the dofs, not the full field
         t1 = clock()
         obs = self.observer.update(k, meas.positions, meas.values, truth)
         t2 = clock()
@@ -117,11 +133,21 @@ class Loop:
         out["total"] = stamps[:, -1] - stamps[:, 0]
         return out
 
+    def factorizations(self) -> list[Factorization]:
+        """Every factorization the step solves with (plant and observer, BDF2's start)."""
+        out: dict[int, Factorization] = {}
+        for integ in (self.plant.integrator, self.observer.integrator):
+            for fac in (integ.factorization, integ._start):
+                if fac is not None:
+                    out[id(fac)] = fac
+        return list(out.values())
+
     def column_solves(self) -> int:
-        """Columns of S^-1 solved for by the observer's main factorization (the plant's
-        integrator has no injection, so it never solves for columns)."""
-        return (self.observer.integrator.factorization.column_solves
-                + self.plant.integrator.factorization.column_solves)
+        """Columns of S^-1 solved for by the main factorization (the plant and the observer
+        share it, ``stepper.shared_factorization``; only the observer's injection asks)."""
+        facs = {id(f): f for f in (self.observer.integrator.factorization,
+                                   self.plant.integrator.factorization)}
+        return sum(f.column_solves for f in facs.values())
 
     def alive(self) -> int:
         return sum(self.plant.alive())
@@ -170,26 +196,92 @@ def large_scenario(base: Scenario | None = None) -> Scenario:
                                 "mesh.ny": LARGE_N, "sensors": sensors})
 
 
+def time_core_solve(plant: Plant, reps: int, split: bool, seed: int = 0) -> np.ndarray:
+    """ns per ``Factorization.solve(b)`` of the main implicit matrix as the core does it
+    (``split``: the two BLAS sweeps) or by LAPACK ``dgbtrs`` (``split=False``, the path before
+    issue 12), ``reps`` times after 10 untimed."""
+    fac = plant.integrator.factorization
+    keep = fac.split_sweeps
+    fac.split_sweeps = split and keep
+    b = np.random.default_rng(seed).standard_normal(fac.n)
+    clock = time.perf_counter_ns
+    try:
+        for _ in range(10):
+            fac.solve(b)
+        out = np.empty(reps, dtype=np.int64)
+        for i in range(reps):
+            t0 = clock()
+            fac.solve(b)
+            out[i] = clock() - t0
+    finally:
+        fac.split_sweeps = keep
+    return out
+
+
 def bench_paper(steps: int, warmup: int, solve_reps: int, rounds: int = 10) -> dict[str, Any]:
-    """Paper steps, timed one by one; the solve is timed in ``rounds`` bursts interleaved with
-    the steps, so that both see the same machine (the ratio stays fair under a varying load)."""
+    """Paper steps, timed one by one, in ``rounds`` chunks. Between the chunks, in the same
+    process and on the same states: the same steps with the banded solves by LAPACK
+    ``dgbtrs`` (``Factorization.split_sweeps = False``: the baseline, the same bits), and
+    bursts of single solves (SuperLU, the core's, dgbtrs). All see the same machine, so the
+    ratios stay fair under a varying load; ``best`` is the smallest chunk median (the
+    figure least touched by other jobs)."""
     sc = load_scenario("paper")
     Loop(sc).run(warmup)
-    loop = Loop(sc)
-    loop.step()  # k = 0: the observer's reset, not a regular step
+    Loop(sc).run(warmup)
+    loop, base = Loop(sc), Loop(sc)
+    for lp in (loop, base):
+        lp.step()  # k = 0: the observer's reset, not a regular step
+        lp.step()  # k = 1: BDF2's backward-Euler start (its factorization exists from here)
+    for fac in base.factorizations():
+        fac.split_sweeps = False
     solver = Plant(sc)
     chunks: list[dict[str, np.ndarray]] = []
-    solves: list[np.ndarray] = []
+    base_chunks: list[dict[str, np.ndarray]] = []
+    solves: dict[str, list[np.ndarray]] = {"superlu": [], "core": [], "dgbtrs": []}
+    per = max(1, solve_reps // rounds)
     for r in range(rounds):
-        chunks.append(loop.run(steps * (r + 1) // rounds - steps * r // rounds))
-        solves.append(time_solve(solver, max(1, solve_reps // rounds), seed=r))
+        n_r = steps * (r + 1) // rounds - steps * r // rounds
+        chunks.append(loop.run(n_r))
+        base_chunks.append(base.run(n_r))
+        solves["superlu"].append(time_solve(solver, per, seed=r))
+        solves["core"].append(time_core_solve(solver, per, True, seed=r))
+        solves["dgbtrs"].append(time_core_solve(solver, per, False, seed=r))
     t = {key: np.concatenate([c[key] for c in chunks]) for key in chunks[0]}
-    solve = np.concatenate(solves)
+    tb = np.concatenate([c["total"] for c in base_chunks])
+    if not np.array_equal(loop.plant.u, base.plant.u) or not np.array_equal(
+            loop.observer.u_hat, base.observer.u_hat):
+        raise SystemExit("bench: the split-sweep and dgbtrs steps gave different bits")
     return {"n_dofs": loop.disc.n, "sensors": len(sc.sensors), "steps": steps,
             "step_us": stats(t["total"], 1e3),
+            "step_best_us": min(float(np.median(c["total"])) for c in chunks) / 1e3,
             "phase_us": {p: stats(t[p], 1e3)["median"] for p in PHASES},
-            "solve_us": stats(solve, 1e3), "column_solves": loop.column_solves(),
-            "alive_end": loop.alive()}
+            "dgbtrs_step_us": stats(tb, 1e3),
+            "split": all(f.split_sweeps for f in loop.factorizations()),
+            "solve_us": stats(np.concatenate(solves["superlu"]), 1e3),
+            "core_solve_us": stats(np.concatenate(solves["core"]), 1e3),
+            "dgbtrs_solve_us": stats(np.concatenate(solves["dgbtrs"]), 1e3),
+            "column_solves": loop.column_solves(), "alive_end": loop.alive()}
+
+
+def sensors16_scenario() -> Scenario:
+    """``bench/load.py``'s sensors16 (issue 12's "16 sensors, 60 x 60"): the paper scenario on
+    60 x 60 elements (3481 states), ``--policy binary``, ``--sensors 16`` (the paper's sensor
+    and 15 copies on a circle, ``hazard_bringup.cli.with_sensors``)."""
+    base = load_scenario("paper").with_overrides({"mesh.nx": 60, "mesh.ny": 60})
+    return with_sensors(base.with_policy("binary"), 16)
+
+
+def bench_sensors16(steps: int, warmup: int) -> dict[str, Any]:
+    """The sensors16 scenario in-process (this module's Loop, as ``simulate``): ``warmup``
+    untimed steps, then ``steps`` timed one by one (ms)."""
+    sc = sensors16_scenario()
+    loop = Loop(sc)
+    loop.run(warmup + 1)
+    t = loop.run(steps)
+    return {"n_dofs": loop.disc.n, "sensors": len(sc.sensors), "steps": steps,
+            "step_ms": stats(t["total"], 1e6),
+            "phase_ms": {p: stats(t[p], 1e6)["median"] for p in PHASES},
+            "banded": loop.plant.integrator.factorization.banded}
 
 
 def bench_large(steps: int, warmup: int, solve_reps: int) -> dict[str, Any]:
@@ -220,8 +312,13 @@ def run_large_child(args: argparse.Namespace) -> dict[str, Any]:
     cmd = [sys.executable, str(Path(__file__).resolve()), "--large-child",
            "--large-steps", str(args.large_steps), "--large-warmup", str(args.large_warmup)]
     env = dict(os.environ)
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env,
-                          check=False)
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=args.large_timeout,
+                              env=env, check=False)
+    except subprocess.TimeoutExpired:
+        raise SystemExit(f"bench: the large-scenario subprocess did not finish within "
+                         f"--large-timeout {args.large_timeout:g} s (a loaded machine? "
+                         "give it more)") from None
     if proc.returncode != 0:
         sys.stderr.write(proc.stderr)
         raise SystemExit(f"large-scenario subprocess failed (exit {proc.returncode})")
@@ -298,8 +395,14 @@ def components_paper(warmup: int) -> dict[str, float | None]:
     spec = sc.sensors[0]
     inj = obs.injection(meas.positions, meas.values)
     integ = obs.integrator
-    lu = plant.integrator.factorization.lu
+    fac = plant.integrator.factorization
+    lu = spla.splu(sp.csc_matrix(1.5 * integ.M + integ.dt * integ.A), permc_spec="MMD_AT_PLUS_A")
     veh = plant.vehicles[0]
+
+    def dgbtrs() -> None:
+        keep, fac.split_sweeps = fac.split_sweeps, False
+        fac.solve(u)
+        fac.split_sweeps = keep
     cmd = np.array([0.1, -0.1])
 
     def vehicle_step() -> None:
@@ -315,10 +418,13 @@ def components_paper(warmup: int) -> dict[str, float | None]:
         return f
 
     calls: dict[str, Callable[[], object]] = {
+        f"Factorization.solve (n={disc.n}, the core's)": lambda: fac.solve(u),
+        "  the same by dgbtrs": dgbtrs,
         f"SuperLU.solve (n={disc.n})": lambda: lu.solve(u),
         "Integrator.advance, 1-sensor Woodbury": advance(inj),
         "Integrator.advance, no injection": advance(None),
         "Factorization.columns (cached)": lambda: integ.factorization.columns(inj.stencils[0].dofs),
+        "Factorization.block (cached)": lambda: integ.factorization.block(inj.stencils[0].dofs),
         "Discretization.load(t)": lambda: disc.load(0.5),
         "Discretization.load(t, source=False)": lambda: disc.load(0.5, source=False),
         "pde.source_f.scalar(t) (a constant)": lambda: disc.source_f.scalar(t=0.5),
@@ -413,15 +519,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--warmup", type=int, default=100, help="paper warm-up steps")
     ap.add_argument("--large-steps", type=int, default=200, help="timed large steps")
     ap.add_argument("--large-warmup", type=int, default=10, help="large warm-up steps")
+    ap.add_argument("--large-timeout", type=float, default=600.0,
+                    help="s to wait for the large scenario's subprocess (default 600)")
     ap.add_argument("--solve-reps", type=int, default=2000, help="timed solves (paper)")
     ap.add_argument("--compare-scenarios", type=int, default=1,
                     help="random scenarios of the timed policy study (plus the paper's)")
+    ap.add_argument("--sensors16-steps", type=int, default=200,
+                    help="timed steps of the 16-sensor 60 x 60 scenario")
+    ap.add_argument("--sensors16-warmup", type=int, default=20,
+                    help="its untimed warm-up steps")
     ap.add_argument("--kalman-steps", type=int, default=300, help="timed Kalman steps")
     ap.add_argument("--kalman-warmup", type=int, default=100, help="Kalman warm-up steps")
     ap.add_argument("--profile", action="store_true", help="also cProfile the paper step")
     ap.add_argument("--top", type=int, default=10, help="functions in the profile")
     ap.add_argument("--large-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.steps < 10 or args.solve_reps < 10:
+        ap.error(f"--steps {args.steps}, --solve-reps {args.solve_reps}: allowed >= 10 (the "
+                 "paper step is timed in 10 chunks)")
+    if args.sensors16_steps < 1 or args.sensors16_warmup < 0 or args.large_timeout <= 0:
+        ap.error("--sensors16-steps >= 1, --sensors16-warmup >= 0 and --large-timeout > 0")
 
     if args.large_child:
         print(json.dumps(bench_large(args.large_steps, args.large_warmup, 200)))
@@ -431,6 +548,7 @@ def main(argv: list[str] | None = None) -> int:
     load_before = os.getloadavg()[0]
     large = run_large_child(args)  # first, while the machine is otherwise idle
     paper = bench_paper(args.steps, args.warmup, args.solve_reps)
+    s16 = bench_sensors16(args.sensors16_steps, args.sensors16_warmup)
     kalman = bench_kalman(args.kalman_steps, args.kalman_warmup)
     study = bench_compare(args.compare_scenarios)
     variance_guidance = bench_variance_guidance(200)
@@ -438,9 +556,20 @@ def main(argv: list[str] | None = None) -> int:
     fig: dict[str, Any] = {
         "paper_step_us": paper["step_us"]["median"],
         "paper_step_p90_us": paper["step_us"]["p90"],
+        "paper_step_best_us": paper["step_best_us"],
+        "paper_step_dgbtrs_us": paper["dgbtrs_step_us"]["median"],
+        "paper_step_vs_dgbtrs": paper["step_us"]["median"] / paper["dgbtrs_step_us"]["median"],
+        "paper_split_sweeps": paper["split"],
+        "paper_core_solve_us": paper["core_solve_us"]["median"],
+        "paper_dgbtrs_solve_us": paper["dgbtrs_solve_us"]["median"],
+        "step_in_core_solves": paper["step_us"]["median"] / paper["core_solve_us"]["median"],
         "paper_solve_us": paper["solve_us"]["median"],
         "step_to_solve_ratio": paper["step_us"]["median"] / paper["solve_us"]["median"],
         "paper_phase_us": paper["phase_us"],
+        "sensors16_inprocess_step_ms": s16["step_ms"]["median"],
+        "sensors16_inprocess_step_p90_ms": s16["step_ms"]["p90"],
+        "sensors16_inprocess_phase_ms": s16["phase_ms"],
+        "sensors16_n_dofs": s16["n_dofs"],
         "paper_n_dofs": paper["n_dofs"],
         "column_solves": paper["column_solves"],
         "large_step_ms": large["step_ms"]["median"],
@@ -469,7 +598,8 @@ def main(argv: list[str] | None = None) -> int:
     fig["env"] = {"python": platform.python_version(), "numpy": np.__version__,
                   "scipy": scipy.__version__, "cpus": os.cpu_count(),
                   "paper_steps": args.steps, "large_steps": args.large_steps,
-                  "loadavg_1min_before": load_before}
+                  "loadavg_1min_before": load_before,
+                  "loadavg_1min_after": os.getloadavg()[0]}
 
     def ok(key: str) -> str:
         return "yes" if fig[key.rsplit("_", 1)[0] + "_ok"] else "NO"
@@ -477,10 +607,20 @@ def main(argv: list[str] | None = None) -> int:
     rows = [
         ("paper step, median", f"{fig['paper_step_us']:.1f} us", "<= 100 us", ok("paper_step_us")),
         ("paper step, p90", f"{fig['paper_step_p90_us']:.1f} us", "", ""),
+        ("paper step, best chunk median", f"{fig['paper_step_best_us']:.1f} us", "", ""),
         *((f"  {p}", f"{v:.1f} us", "", "") for p, v in paper["phase_us"].items()),
-        (f"paper solve (n={paper['n_dofs']}), median", f"{fig['paper_solve_us']:.2f} us",
+        ("baseline: the same step with dgbtrs solves", f"{fig['paper_step_dgbtrs_us']:.1f} us",
          "", ""),
-        ("paper step / solve", f"{fig['step_to_solve_ratio']:.1f}", "", ""),
+        ("  step / baseline", f"{fig['paper_step_vs_dgbtrs']:.3f}", "", ""),
+        (f"core solve (n={paper['n_dofs']}, {'split sweeps' if paper['split'] else 'dgbtrs'})"
+         ", median", f"{fig['paper_core_solve_us']:.2f} us", "", ""),
+        ("  dgbtrs solve, median", f"{fig['paper_dgbtrs_solve_us']:.2f} us", "", ""),
+        ("  paper step / core solve (floor ~2)", f"{fig['step_in_core_solves']:.1f}", "", ""),
+        ("SuperLU solve, median", f"{fig['paper_solve_us']:.2f} us", "", ""),
+        ("  paper step / SuperLU solve", f"{fig['step_to_solve_ratio']:.1f}", "", ""),
+        (f"16 sensors, 60 x 60 ({s16['n_dofs']} dofs), in-process step",
+         f"{fig['sensors16_inprocess_step_ms']:.2f} ms", "", ""),
+        *((f"  {p}", f"{v:.3f} ms", "", "") for p, v in s16["phase_ms"].items()),
         ("paper column solves", str(fig["column_solves"]), "", ""),
         ("large step, median", f"{fig['large_step_ms']:.2f} ms", "<= 5 ms", ok("large_step_ms")),
         ("large step, p90", f"{fig['large_step_p90_ms']:.2f} ms", "", ""),

@@ -114,6 +114,9 @@ class TensorMesh:
         self.node_to_dof: IntArray = node_to_dof
         self._fx0, self._fy0 = int(self.free_x[0]), int(self.free_y[0])
         self.full_shape = (nx + 1, ny + 1)
+        self._free_block = (slice(self._fx0, self._fx0 + len(self.free_x)),
+                            slice(self._fy0, self._fy0 + len(self.free_y)))
+        self._dof_shape = (len(self.free_x), len(self.free_y))
         self._stencils: dict[tuple[float, float], Stencil] = {}
         self._dof_list: list[int] = node_to_dof.reshape(-1).tolist()
 
@@ -121,17 +124,14 @@ class TensorMesh:
     def to_full(self, u: FloatArray) -> FloatArray:
         """Dof vector (n_dofs,) -> full nodal array (nx+1, ny+1), zeros on Dirichlet sides."""
         full = np.zeros(self.full_shape)
-        full[self._fx0:self._fx0 + len(self.free_x), self._fy0:self._fy0 + len(self.free_y)] = \
-            u.reshape(len(self.free_x), len(self.free_y))
+        full[self._free_block] = u.reshape(self._dof_shape)
         return full
 
     def from_full(self, full: FloatArray) -> FloatArray:
         """Full nodal array -> dof vector (drops Dirichlet nodes)."""
         if full.shape != self.full_shape:
             raise ValueError(f"field has shape {full.shape}, mesh needs {self.full_shape}")
-        return np.ascontiguousarray(
-            full[self._fx0:self._fx0 + len(self.free_x),
-                 self._fy0:self._fy0 + len(self.free_y)]).reshape(-1)
+        return np.ascontiguousarray(full[self._free_block]).reshape(-1)
 
     def interpolate(self, f: Expr) -> FloatArray:
         """Nodal interpolant of an expression of (x, y), as a dof vector."""
@@ -179,6 +179,16 @@ class TensorMesh:
         # np.gradient on the patch cost about 100 us a call (the paper's per-step guidance)
         i0, j0 = max(ex - 1, 0), max(ey - 1, 0)
         rows = full[i0:min(ex + 3, nx + 1), j0:min(ey + 3, ny + 1)].tolist()
+        w00, w10, w01, w11 = (1 - s) * (1 - r), s * (1 - r), (1 - s) * r, s * r
+        if ex >= 1 and ex + 2 <= nx and ey >= 1 and ey + 2 <= ny:
+            # all four corners interior: node_gradient below written out (central
+            # differences, the same operations), as the per-step guidance calls it every step
+            r0, r1, r2, r3 = rows
+            dx, dy = 2 * hx, 2 * hy
+            return (w00 * ((r2[1] - r0[1]) / dx) + w10 * ((r3[1] - r1[1]) / dx)
+                    + w01 * ((r2[2] - r0[2]) / dx) + w11 * ((r3[2] - r1[2]) / dx),
+                    w00 * ((r1[2] - r1[0]) / dy) + w10 * ((r2[2] - r2[0]) / dy)
+                    + w01 * ((r1[3] - r1[1]) / dy) + w11 * ((r2[3] - r2[1]) / dy))
 
         def node_gradient(i: int, j: int) -> tuple[float, float]:
             il, ih = max(i - 1, 0), min(i + 1, nx)
@@ -189,7 +199,6 @@ class TensorMesh:
 
         g00, g10 = node_gradient(ex, ey), node_gradient(ex + 1, ey)
         g01, g11 = node_gradient(ex, ey + 1), node_gradient(ex + 1, ey + 1)
-        w00, w10, w01, w11 = (1 - s) * (1 - r), s * (1 - r), (1 - s) * r, s * r
         return (w00 * g00[0] + w10 * g10[0] + w01 * g01[0] + w11 * g11[0],
                 w00 * g00[1] + w10 * g10[1] + w01 * g01[1] + w11 * g11[1])
 
@@ -213,6 +222,11 @@ class TensorMesh:
         ex, ey, s, r = self.locate(x, y)
         weights = ((1 - s) * (1 - r), s * (1 - r), (1 - s) * r, s * r)
         dof_of = self._dof_list
+        c = self.ny + 1
+        n00 = ex * c + ey  # the corners as in _corners
+        d = (dof_of[n00], dof_of[n00 + c], dof_of[n00 + 1], dof_of[n00 + c + 1])
+        if min(d) >= 0 and 0.0 not in weights:  # an interior element, off its edges
+            return Stencil(np.array(d, dtype=np.int64), np.array(weights, dtype=np.float64))
         pairs = [(dof_of[n], w) for n, w in zip(self._corners(ex, ey), weights, strict=True)
                  if dof_of[n] >= 0 and w != 0.0]  # 4 entries: plain Python is cheapest
         return Stencil(np.array([d for d, _ in pairs], dtype=np.int64),
@@ -696,7 +710,8 @@ class Discretization:
         if not self._kron_mass:
             out: FloatArray = self.M @ v
             return out
-        out = (self._Mx @ v.reshape(self._shape) @ self._My).reshape(-1)
+        # np.dot: the same BLAS dgemm calls as ``@`` (the same bits), ~0.2 us less dispatch each
+        out = np.dot(np.dot(self._Mx, v.reshape(self._shape)), self._My).reshape(-1)
         return out
 
     def l2_norms(self, *vectors: FloatArray) -> list[float]:

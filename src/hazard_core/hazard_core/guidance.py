@@ -344,14 +344,16 @@ class Guidance:
         missing. Baselines need none of them."""
         if k <= self.k:
             raise ValueError(f"guidance step {k} is not after the last step {self.k}")
-        for need, given, what in ((self.needs_error, error, "the error field (information "
-                                   "error)"),
-                                  (self.needs_estimate, estimate, "the estimate (information "
-                                   "weighted or averse hazard)"),
-                                  (self.needs_covariance, covariance, "a covariance "
-                                   "(information variance, gain or weighted)")):
-            if need and given is None:
-                raise ValueError(f"guidance step {k} needs {what}")
+        if ((self.needs_error and error is None) or (self.needs_estimate and estimate is None)
+                or (self.needs_covariance and covariance is None)):
+            for need, given, what in ((self.needs_error, error, "the error field "
+                                       "(information error)"),
+                                      (self.needs_estimate, estimate, "the estimate "
+                                       "(information weighted or averse hazard)"),
+                                      (self.needs_covariance, covariance, "a covariance "
+                                       "(information variance, gain or weighted)")):
+                if need and given is None:
+                    raise ValueError(f"guidance step {k} needs {what}")
         t = k * self.scenario.time.dt
         first = self.k < 0
         self.k = k
@@ -359,13 +361,14 @@ class Guidance:
         new_events: list[tuple[str, Event]] = []
         segs: list[MassSegment | MassCurve | None] = []
         died: list[bool] = []
-        for meter, v in zip(self.meters, values, strict=True):
+        for meter, v in zip(self.meters, np.asarray(values, dtype=np.float64).tolist(),
+                            strict=True):  # plain floats, the values float() gives
             was_alive = meter.alive
             if was_alive and not math.isfinite(v):
                 meter.kill(t)
                 segs.append(None)
             else:
-                segs.append(meter.update(t, float(v)) if was_alive else None)
+                segs.append(meter.update(t, v) if was_alive else None)
             died.append(was_alive and not meter.alive)
         mode_segs: list[MassSegment | MassCurve | None]
         if self.collective and any(s is not None for s in segs):
@@ -395,20 +398,26 @@ class Guidance:
                 new_events.append((spec.name, machine.kill(dt_, meter.m)))
         for name, ev in new_events:
             self.events[name].append(ev)
-        commands = np.zeros((len(sensors), 2))
-        grads = np.zeros((len(sensors), 2))
-        for i, (spec, meter, machine) in enumerate(zip(sensors, self.meters, self.machines,
-                                                        strict=True)):
-            x, y = float(positions[i, 0]), float(positions[i, 1])
+        commands: list[tuple[float, float]] = []
+        grads: list[tuple[float, float]] = []
+        for i, ((x, y), spec, meter, machine) in enumerate(zip(
+                np.asarray(positions, dtype=np.float64).tolist(), sensors, self.meters,
+                self.machines, strict=True)):
             policy = spec.guidance.policy
             if policy in BASELINES:
+                grads.append((0.0, 0.0))
                 if machine.mode is not Mode.INOPERATIVE and policy == "lawnmower":
-                    commands[i] = self.lawnmowers[i].command(x, y)
+                    cx, cy = self.lawnmowers[i].command(x, y)
+                    commands.append((float(cx), float(cy)))
+                else:
+                    commands.append((0.0, 0.0))
                 continue
             g = self._gradient(i, machine.mode, x, y, error, estimate, covariance)
-            grads[i] = g
-            commands[i] = velocity_command(machine.mode, g, meter.m, spec.guidance,
-                                           spec.vehicle.v_max, spec.edge)
-        health = tuple(SensorHealth(s.name, mc.mode, mt.m, s.guidance.m_thresh, s.guidance.m_max)
-                       for s, mt, mc in zip(sensors, self.meters, self.machines, strict=True))
-        return GuidanceOutput(k, t, commands, health, tuple(new_events), grads)
+            grads.append(g)
+            commands.append(velocity_command(machine.mode, g, meter.m, spec.guidance,
+                                             spec.vehicle.v_max, spec.edge))
+        health = tuple([SensorHealth(s.name, mc.mode, mt.m, s.guidance.m_thresh, s.guidance.m_max)
+                        for s, mt, mc in zip(sensors, self.meters, self.machines, strict=True)])
+        return GuidanceOutput(k, t, np.array(commands, dtype=np.float64).reshape(-1, 2),
+                              health, tuple(new_events),
+                              np.array(grads, dtype=np.float64).reshape(-1, 2))

@@ -52,15 +52,23 @@ class ObserverOutput:
         self._e = None if u is None else u - u_hat
         self.covariance = covariance
         """The estimate's error covariance at step k, or None when none is tracked."""
+        # the fields' caches: plain attributes, since functools.cached_property takes a lock
+        # on every first access in Python 3.11 (about 1 us of the in-process step)
+        self._estimate: FloatArray | None = None
+        self._error: FloatArray | None = None
 
-    @cached_property
+    @property
     def estimate(self) -> FloatArray:
-        return self._disc.mesh.to_full(self._u_hat)
+        if self._estimate is None:
+            self._estimate = self._disc.mesh.to_full(self._u_hat)
+        return self._estimate
 
-    @cached_property
+    @property
     def error(self) -> FloatArray | None:
         """e = u - u_hat, or None when no truth was given."""
-        return None if self._e is None else self._disc.mesh.to_full(self._e)
+        if self._error is None and self._e is not None:
+            self._error = self._disc.mesh.to_full(self._e)
+        return self._error
 
     @cached_property
     def _norms(self) -> tuple[float, float, float]:
@@ -138,13 +146,17 @@ class Observer:
     def injection(self, positions: FloatArray, values: FloatArray) -> Injection:
         """The injection of the sensors that have a reading (finite value)."""
         stencils, gains, ys = [], [], []
-        for i, (spec, (x, y), v) in enumerate(zip(self.scenario.sensors, positions, values,
-                                                  strict=True)):
+        sensors, kappa = self.scenario.sensors, self.scenario.observer.kappa_interior
+        # plain floats (tolist: the same values as float() of each entry, in one call)
+        for i, ((x, y), v) in enumerate(zip(np.asarray(positions, dtype=np.float64).tolist(),
+                                            np.asarray(values, dtype=np.float64).tolist(),
+                                            strict=True)):
             if not math.isfinite(v):
                 continue
-            stencils.append(sensor_stencil(self.disc, spec, float(x), float(y)))
-            gains.append(self.gain(i, float(x), float(y)))
-            ys.append(float(v))
+            spec = sensors[i]
+            stencils.append(sensor_stencil(self.disc, spec, x, y))
+            gains.append(kappa if spec.edge == "interior" else self.gain(i, x, y))
+            ys.append(v)
         return Injection(tuple(stencils), np.array(gains), np.array(ys))
 
     def _readings(self, inj: Injection, values: FloatArray, floor: float) -> Readings:
@@ -160,9 +172,11 @@ class Observer:
         ``k = 0`` (re)starts from u_hat(0). A gap (k > last + 1) is bridged: the Luenberger
         observer holds the readings (zero-order hold); the Kalman filter predicts through it
         and takes the readings at step k only (a held reading is not new information). A step
-        at or before the last one raises ValueError. ``truth`` (full array), when given,
-        yields the error field e = u - u_hat. Raises :class:`~hazard_core.kalman.
-        CovarianceError` when the covariance goes bad.
+        at or before the last one raises ValueError. ``truth``, when given, yields the error
+        field e = u - u_hat: the true field as a full nodal array (nx+1, ny+1) (what the
+        node receives) or as the dof vector (n,) (the in-process loop passes ``Plant.u``:
+        the same values without a to_full / from_full round trip). Raises
+        :class:`~hazard_core.kalman.CovarianceError` when the covariance goes bad.
         """
         inj = self.injection(positions, values)
         restart = k == 0 or self.k < 0
@@ -173,7 +187,12 @@ class Observer:
         else:
             self._update_luenberger(k, restart, inj, values)
         self.k = k
-        u = None if truth is None else self.disc.mesh.from_full(truth)
+        if truth is None:
+            u = None
+        elif truth.ndim == 1 and truth.shape[0] == self.disc.n:
+            u = np.array(truth, dtype=np.float64)  # a copy, as from_full makes
+        else:
+            u = self.disc.mesh.from_full(truth)
         return ObserverOutput(k, k * self.dt, self.disc, self.u_hat, u, self.covariance())
 
     def covariance(self) -> CovarianceView | None:

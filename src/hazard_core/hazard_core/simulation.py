@@ -5,8 +5,10 @@ lockstep graph: the plant's measurements and true field at t_k -> the observer b
 estimate to t_k and forms the error field -> the guidance updates masses and modes and
 commands velocities -> the plant steps to t_{k+1}. The guidance is handed the estimate and the
 estimate's covariance only when one of its sensors' measures uses them (``Guidance.needs_*``),
-so the paper's path computes nothing more than before. Recorders (py-pde's trackers) plug into the
-loop without the models knowing.
+so the paper's path computes nothing more than before. The true field goes to the observer
+as the plant's dof vector, where the node gets the full nodal field and drops the Dirichlet
+nodes again: the same values, without the round trip. Recorders (py-pde's trackers) plug
+into the loop without the models knowing.
 """
 
 from __future__ import annotations
@@ -74,7 +76,7 @@ def simulate(scenario: Scenario, recorders: Sequence[Recorder] = (),
     n = scenario.time.steps if steps is None else steps
     for k in range(n + 1):
         meas = plant.measurements()
-        obs = observer.update(k, meas.positions, meas.values, plant.field())
+        obs = observer.update(k, meas.positions, meas.values, plant.u)
         guid = guidance.update(k, meas.positions, meas.values, obs.error,
                                estimate=obs.estimate if guidance.needs_estimate else None,
                                covariance=obs.covariance if guidance.needs_covariance else None)
