@@ -13,15 +13,25 @@ sensor is inoperative). A run is therefore reproducible, a sensor's noise does n
 how many other sensors there are, and the plant node (the same Plant) gives the same bits. A
 sensor with noise 0 draws nothing. The exposure meter integrates the noisy reading: that is
 what the sensor sees.
+
+External vehicles (``Plant(..., external=True)``, the plant node's ``vehicles: external``): the
+plant does not move the sensors. Each step is :meth:`Plant.advance` (the true field only) and
+then :meth:`Plant.read_at` with the positions the real vehicles' odometry gives for the step's
+time; a sensor whose position is withheld (None) gives no reading that step: NaN, no noise
+draw, its meter not fed (the next reading's trapezoid bridges the gap). A top-edge sensor reads
+on y = ly at its vehicle's x, a right-edge one on x = lx, as a simulated vehicle is projected.
+The simulated path (:meth:`Plant.step`) is untouched by this.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from hazard_core.arraytypes import FloatArray
+from hazard_core.errors import HazardCoreError
 from hazard_core.galerkin import Discretization, Stencil
 from hazard_core.mass import ExposureMeter
 from hazard_core.scenario import Scenario, SensorSpec
@@ -39,7 +49,8 @@ def sensor_stencil(disc: Discretization, spec: SensorSpec, x: float, y: float) -
 @dataclass(frozen=True)
 class Measurements:
     """What the plant publishes at step k (t = k dt, s): poses (N, 2) m, velocities (N, 2) m/s
-    and readings (N,), NaN where a sensor is inoperative."""
+    and readings (N,), NaN where a sensor is inoperative. External vehicles: the poses read at
+    (NaN where withheld) and NaN velocities (the vehicle's own odometry has them)."""
 
     k: int
     t: float
@@ -51,7 +62,8 @@ class Measurements:
 class Plant:
     """True process + vehicles + sensors for a scenario."""
 
-    def __init__(self, scenario: Scenario, disc: Discretization | None = None) -> None:
+    def __init__(self, scenario: Scenario, disc: Discretization | None = None, *,
+                 external: bool = False) -> None:
         self.scenario = scenario
         self.disc = disc or Discretization(scenario)
         self.dt = scenario.time.dt
@@ -65,8 +77,14 @@ class Plant:
         self._noise = {i: (s.noise, np.random.default_rng([seed, i]))
                        for i, s in enumerate(scenario.sensors) if s.noise > 0.0}
         self.k = 0
+        self.external = external
         self._values = np.zeros(len(self.vehicles))
-        self._read()
+        if external:  # step 0's readings wait for read_at
+            self._values[:] = np.nan
+            self._positions = np.full((len(self.vehicles), 2), np.nan)
+            self._read_step: int | None = None
+        else:
+            self._read()
 
     @property
     def t(self) -> float:
@@ -90,8 +108,8 @@ class Plant:
             if not meter.alive:
                 self._values[i] = np.nan
                 continue
-            x, y = veh.position
-            z = sensor_stencil(self.disc, veh.spec, float(x), float(y)).apply(self.integrator.u)
+            x, y = veh.position.tolist()  # plain floats
+            z = sensor_stencil(self.disc, veh.spec, x, y).apply(self.integrator.u)
             noisy = self._noise.get(i)
             if noisy is not None:
                 z += noisy[0] * float(noisy[1].standard_normal())
@@ -99,6 +117,9 @@ class Plant:
             self._values[i] = z
 
     def measurements(self) -> Measurements:
+        if self.external:
+            return Measurements(self.k, self.t, self._positions.copy(),
+                                np.full((len(self.vehicles), 2), np.nan), self._values.copy())
         return Measurements(
             self.k, self.t,
             np.array([v.position for v in self.vehicles]),
@@ -106,11 +127,75 @@ class Plant:
             self._values.copy(),
         )
 
+    def read_at(self, positions: Sequence[tuple[float, float] | None]) -> None:
+        """External vehicles: take step k's readings with sensor i at ``positions[i]`` (x, y)
+        m in ``map``, or none for a None (withheld). Once per step.
+
+        Raises:
+            HazardCoreError: not an external plant, a second call for the step, the wrong
+                number of positions, or a position that is not finite or outside the domain
+                (the caller withholds those).
+        """
+        if not self.external:
+            raise HazardCoreError("read_at: this plant moves its own vehicles (external=False)")
+        if self._read_step == self.k:
+            raise HazardCoreError(f"read_at: step {self.k} has been read already")
+        if len(positions) != len(self.vehicles):
+            raise HazardCoreError(f"read_at: {len(positions)} positions for "
+                                  f"{len(self.vehicles)} sensors")
+        lx, ly = self.scenario.domain.lx, self.scenario.domain.ly
+        for pos in positions:
+            if pos is not None and not (0.0 <= pos[0] <= lx and 0.0 <= pos[1] <= ly):
+                raise HazardCoreError(f"read_at: position {pos!r} is not in the domain "
+                                      f"[0, {lx!r}] x [0, {ly!r}]")
+        self._read_step = self.k
+        t = self.t
+        for i, (veh, meter, pos) in enumerate(zip(self.vehicles, self.meters, positions,
+                                                  strict=True)):
+            if pos is None:
+                self._positions[i] = np.nan
+                self._values[i] = np.nan
+                continue
+            x, y = float(pos[0]), float(pos[1])
+            if veh.spec.edge == "top":
+                y = ly
+            elif veh.spec.edge == "right":
+                x = lx
+            self._positions[i] = (x, y)
+            if not meter.alive:
+                self._values[i] = np.nan
+                continue
+            z = sensor_stencil(self.disc, veh.spec, x, y).apply(self.integrator.u)
+            noisy = self._noise.get(i)
+            if noisy is not None:
+                z += noisy[0] * float(noisy[1].standard_normal())
+            meter.update(t, z)
+            self._values[i] = z
+
+    def advance(self) -> None:
+        """External vehicles: advance the true field from t_k to t_{k+1}; the new step's
+        readings wait for :meth:`read_at` (NaN until then).
+
+        Raises:
+            HazardCoreError: not an external plant.
+        """
+        if not self.external:
+            raise HazardCoreError("advance: this plant moves its own vehicles; use step()")
+        self.k += 1
+        self.integrator.advance(self.disc.load(self.t))
+        self._values[:] = np.nan
+        self._positions[:] = np.nan
+
     def step(self, commands: FloatArray) -> None:
         """Advance from t_k to t_{k+1} with the velocity commands (N, 2) m/s held over the step.
 
         Inoperative sensors' vehicles get a zero command whatever is passed.
+
+        Raises:
+            HazardCoreError: an external plant (its vehicles are not simulated).
         """
+        if self.external:
+            raise HazardCoreError("step: the vehicles are external; use advance() and read_at()")
         cmds = np.asarray(commands, dtype=np.float64).reshape(len(self.vehicles), 2)
         for veh, meter, c in zip(self.vehicles, self.meters, cmds, strict=True):
             veh.step(c if meter.alive else np.zeros(2), self.dt)

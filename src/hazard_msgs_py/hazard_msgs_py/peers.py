@@ -46,6 +46,10 @@ GUIDANCE: Final = "guidance"
 MONITOR: Final = "monitor"
 PLAYER: Final = "player"
 """The node name of ``hazard bag play`` (hazard_bag.player_node): a replay's source."""
+ANY: Final = "*"
+"""A source that is any one node in any namespace: an external vehicle's odometry (the plant's
+``vehicles: external``), whatever its stack names its node. One publisher only: a second one
+is ``second``."""
 UNKNOWN_NODE: Final = "_NODE_NAME_UNKNOWN_"
 """What rmw reports for an endpoint whose node it does not know (yet)."""
 POLL_S: Final = 0.5
@@ -127,35 +131,40 @@ class PeerProblem:
                 " one source only (a replay into a live graph?)")
 
 
-def graph_publishers(sensors: Sequence[str]) -> dict[str, tuple[str, ...]]:
-    """Every topic of the graph with these sensors -> the node(s) that publish it."""
+def graph_publishers(sensors: Sequence[str],
+                     external: bool = False) -> dict[str, tuple[str, ...]]:
+    """Every topic of the graph with these sensors -> the node(s) that publish it;
+    ``external``: the vehicles publish their own odometry (:data:`ANY`)."""
     out: dict[str, tuple[str, ...]] = {
         Topics.CLOCK: (PLANT,), Topics.PLANT_FIELD: (PLANT,),
         Topics.OBSERVER_ESTIMATE: (OBSERVER,), Topics.OBSERVER_ERROR: (OBSERVER,),
-        Topics.OBSERVER_L2_ERROR: (OBSERVER,),
+        Topics.OBSERVER_L2_ERROR: (OBSERVER,), Topics.OBSERVER_VARIANCE: (OBSERVER,),
         Topics.DIAGNOSTICS: (PLANT, OBSERVER, GUIDANCE),
     }
     for s in sensors:
         out[Topics.measurement(s)] = (PLANT,)
-        out[Topics.odom(s)] = (PLANT,)
+        out[Topics.odom(s)] = (ANY,) if external else (PLANT,)
         out[Topics.cmd_vel(s)] = (GUIDANCE,)
     return out
 
 
-def inputs(node: str, sensors: Sequence[str], sim_time: bool = True) -> tuple[Rule, ...]:
+def inputs(node: str, sensors: Sequence[str], sim_time: bool = True,
+           external: bool = False) -> tuple[Rule, ...]:
     """The rules of ``node``'s input topics (``plant``, ``observer``, ``guidance``, or
     ``monitor``: every topic of the graph, without the player's stand-in).
 
     ``sim_time``: the node follows ``/clock`` (use_sim_time), so /clock is an input.
+    ``external``: external vehicles (the plant's ``vehicles: external``): the plant's inputs
+    are every ``<sensor>/odom`` instead of cmd_vel, and any one publisher may send each.
 
     Raises:
         ValueError: an unknown ``node``.
     """
-    pubs = graph_publishers(sensors)
+    pubs = graph_publishers(sensors, external)
     if node == MONITOR:
         return tuple(Rule(t, src, shared=t == Topics.DIAGNOSTICS) for t, src in pubs.items())
     if node == PLANT:
-        topics = [Topics.cmd_vel(s) for s in sensors]
+        topics = [(Topics.odom if external else Topics.cmd_vel)(s) for s in sensors]
     elif node == OBSERVER:
         topics = [*map(Topics.measurement, sensors), Topics.PLANT_FIELD]
     elif node == GUIDANCE:
@@ -165,7 +174,7 @@ def inputs(node: str, sensors: Sequence[str], sim_time: bool = True) -> tuple[Ru
                          f"{MONITOR}")
     if sim_time and node != PLANT:
         topics.append(Topics.CLOCK)
-    return tuple(Rule(t, pubs[t], PLAYER) for t in topics)
+    return tuple(Rule(t, pubs[t], PLAYER if pubs[t] != (ANY,) else None) for t in topics)
 
 
 def resolved(rules: Iterable[Rule], resolve: Callable[[str], str]) -> tuple[Rule, ...]:
@@ -181,8 +190,15 @@ def check_topic(rule: Rule, endpoints: Iterable[Endpoint],
     A publisher is expected when its node is one of ``rule.sources`` (or the stand-in) in
     ``namespace``; each expected node may have one publisher, and the topic at most
     ``len(rule.sources)`` of them (a stand-in takes a source's place). Any other publisher
-    is ``foreign``; one beyond those counts is ``second``.
+    is ``foreign``; one beyond those counts is ``second``. A rule whose sources are
+    ``(ANY,)`` takes any one publisher, of any node in any namespace (the lowest GID is kept);
+    each further one is ``second``.
     """
+    if rule.sources == (ANY,):
+        known = sorted((e for e in endpoints if e.node != UNKNOWN_NODE), key=lambda e: e.gid)
+        unknown = sum(1 for e in endpoints if e.node == UNKNOWN_NODE)
+        return ([PeerProblem(rule.topic, "second", ep, tuple(known[:1]), rule.sources)
+                 for ep in known[1:]], unknown)
     allowed = set(rule.sources) | ({rule.stand_in} if rule.stand_in else set())
     ns = namespace.rstrip("/") or "/"
     problems: list[PeerProblem] = []

@@ -40,12 +40,14 @@ from typing import Final, Generic, Protocol, TypeVar
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
 from sensor_msgs.msg import PointCloud2
 
 from hazard_core.scenario import Scenario
 from hazard_msgs_py import codecs
 from hazard_msgs_py.codecs import CodecError, Command, FieldData, FloatArray, Measurement
 from hazard_msgs_py.names import Frames
+from hazard_msgs_py.poses import yaw_from_quaternion
 from hazard_msgs_py.sync import StampSync
 
 __all__ = [
@@ -53,6 +55,7 @@ __all__ = [
     "MAX_STEPS_AHEAD",
     "Expected",
     "FloodGate",
+    "OdomPose",
     "Reasons",
     "Rejection",
     "SyncIntake",
@@ -61,6 +64,7 @@ __all__ = [
     "check_field",
     "check_in_window",
     "check_measurement",
+    "check_odom",
     "duplicate",
     "frame_problem",
     "grid_problem",
@@ -398,6 +402,54 @@ def check_command(msg: TwistStamped, expected: Expected, sensor: str,
     return stamp_problem(cmd.stamp_ns, expected.dt_ns, window) or cmd
 
 
+@dataclass(frozen=True, slots=True)
+class OdomPose:
+    """An external vehicle's odometry as the plant files it: ``stamp_ns`` (int ns, on the
+    vehicle's clock), x, y (m) and yaw (rad) in the odometry frame."""
+
+    stamp_ns: int
+    x: float
+    y: float
+    yaw: float
+
+
+def check_odom(msg: Odometry, frame: str, present_ns: int,
+               tolerance_ns: int) -> OdomPose | Rejection:
+    """An external vehicle's own ``<sensor>/odom`` (plant setting ``vehicles: external``):
+    header.frame_id ``frame`` (the plant's ``odom_frame``), a finite pose (position x, y and
+    the orientation quaternion; z, the twist and the covariances are not used, so not
+    checked), and a stamp no later than ``present_ns`` + ``tolerance_ns``, both on the
+    vehicle's clock (the plant's ``odom_time``). How old it may be is the pose history's rule
+    (:mod:`hazard_msgs_py.poses`), not a rejection: an old sample still brackets old times."""
+    frame_id = str(msg.header.frame_id)
+    if frame_id != frame:
+        return Rejection(Reasons.FRAME, f"odom frame_id {frame_id!r}, expected {frame!r} "
+                                        "(the plant's odom_frame)")
+    pos, q = msg.pose.pose.position, msg.pose.pose.orientation
+    x, y = float(pos.x), float(pos.y)
+    quat = (float(q.x), float(q.y), float(q.z), float(q.w))
+    if not all(math.isfinite(v) for v in (x, y, *quat)):
+        return Rejection(Reasons.NON_FINITE, f"odom position ({x!r}, {y!r}) or orientation "
+                                             f"{quat!r} is not finite")
+    try:
+        stamp = codecs.ns_from_stamp(msg.header.stamp)
+    except CodecError as exc:
+        return Rejection(Reasons.MALFORMED, f"odom: {exc}")
+    if stamp > present_ns + tolerance_ns:
+        return Rejection(Reasons.FUTURE, f"odom stamp {_exact_s(stamp)} s is "
+                                         f"{(stamp - present_ns) / 1e9:.3g} s after the "
+                                         f"present {_exact_s(present_ns)} s (more than "
+                                         f"odom_future_tolerance {tolerance_ns / 1e9:g} s)")
+    return OdomPose(stamp, x, y, yaw_from_quaternion(*quat))
+
+
+def _exact_s(ns: int) -> str:
+    """Integer ns as exact decimal seconds (``1.2``, ``1797326455.383237321``): wall-clock
+    stamps need all their digits."""
+    sec, frac = divmod(ns, 1_000_000_000)
+    return f"{sec}.{frac:09d}".rstrip("0").rstrip(".")
+
+
 T = TypeVar("T")
 
 
@@ -417,7 +469,8 @@ def check_in_window(check: Callable[[Window], T | Rejection], last_done_ns: int 
 
 
 class _Stamped(Protocol):
-    stamp_ns: int
+    @property
+    def stamp_ns(self) -> int: ...  # read-only: the decoded messages are frozen dataclasses
 
 
 S = TypeVar("S", bound=_Stamped)

@@ -21,13 +21,41 @@ without a warning, as before.
 Every ``cmd_vel`` must come from the guidance alone (:mod:`hazard_msgs_py.peers`), checked at
 the start and every 0.5 s: another publisher is an error on /diagnostics and in the log, and
 with ``peer_check`` ``fail`` (hazard run) the plant exits 1 naming it.
+
+External vehicles (``vehicles: external``, ``mode: realtime`` only; lockstep exits 2): the
+plant neither moves the sensors nor takes ``cmd_vel`` (the vehicle stack does) nor publishes
+odometry (the vehicle does). It subscribes each ``<sensor>/odom`` (nav_msgs/Odometry,
+:data:`ODOM_QOS`: best effort, volatile, so it matches every publisher),
+keeps a :class:`~hazard_msgs_py.poses.PoseHistory` per sensor and at each step k reads the
+simulated field at the pose interpolated to the step's time (GADEN's simulated gas sensor
+does the same with a real robot), publishing the measurement at that pose.
+
+* Clock rule (``odom_time``): ``sim``, the vehicle runs on the graph's ``/clock``
+  (use_sim_time), so step k is at stamp k dt; ``wall``, its stamps are system time and step k
+  is at the plant's start (system time when step 0 is published) + k dt, which holds only at
+  ``rate`` 1 (enforced at start and on a parameter change).
+* A reading is withheld (no measurement for that sensor at that step: a NaN would say the
+  sensor is inoperative) when there is no odometry at or before the step's time, when the
+  newest is older than ``odom_timeout`` (one warning per episode naming the sensor and the
+  age, and a line when readings resume), or when the pose is outside the domain (a warning
+  naming the sensor, the pose and the rule at the episode's start and every
+  :data:`WITHHELD_LOG_PERIOD_S` s while it lasts). Outside the domain the simulated plume does
+  not exist: clamping the pose to the wall would report a reading where the vehicle is not,
+  and zero would claim knowledge the model does not have.
+* Odometry in another frame than ``odom_frame``, with a non-finite pose, stamped more than
+  ``odom_future_tolerance`` after the present, undecodable, or a duplicate stamp, is counted
+  and dropped through the node's RejectionReporter and never moves the pose.
+* The start gate waits for a publisher on every ``<sensor>/odom`` (the vehicles) besides the
+  guidance's ``cmd_vel`` publishers (which the vehicles take), the observer and the /clock
+  listeners.
 """
 
 from __future__ import annotations
 
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped
@@ -35,12 +63,14 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
 from hazard_core.plant import Plant
 from hazard_msgs_py import codecs, peers, qos, validate
 from hazard_msgs_py.names import Topics
+from hazard_msgs_py.poses import FrameOffset, PoseHistory
 from hazard_msgs_py.runtime import (
     NodeFailedError,
     RejectionReporter,
@@ -52,6 +82,16 @@ from hazard_msgs_py.runtime import (
 from hazard_msgs_py.validate import Reasons, Rejection
 
 MAX_CATCH_UP = 10  # realtime: at most this many steps per timer tick
+ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+"""External vehicles' odometry: BEST_EFFORT and VOLATILE match every publisher (reliable or
+best effort, volatile or transient local, as vehicle stacks variously offer it); KEEP_LAST 100
+(2 s at 50 Hz) so a burst (a vehicle that catches up after a hiccup) is not cut to the last few
+samples, as the sensor-data profile's depth 5 would."""
+WITHHELD_LOG_PERIOD_S = 2.0
+"""External vehicles: while a sensor's pose stays outside the domain, say so this often
+(wall s)."""
 
 rel = Topics.relative  # every endpoint is relative to the node's namespace
 
@@ -68,7 +108,8 @@ class PlantNode(Node):
         self.min_clock_subscribers = int(settings["min_clock_subscribers"])
         self.peer_timeout = float(settings["peer_timeout"])
         self.wait_log_period = float(settings["wait_log_period"])
-        self.core = Plant(scenario)
+        self.external = settings["vehicles"] == "external"
+        self.core = Plant(scenario, external=self.external)
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
         self.steps = scenario.time.steps
@@ -81,20 +122,23 @@ class PlantNode(Node):
         self.pub_meas = [self.create_publisher(PointCloud2, rel(Topics.measurement(n)),
                                                qos.LOCKSTEP, **ev) for n in self.names]
         self.pub_odom = [self.create_publisher(Odometry, rel(Topics.odom(n)), qos.LOCKSTEP, **ev)
-                         for n in self.names]
+                         for n in self.names] if not self.external else []
         # Latest command per sensor: (stamp ns, vx, vy); lockstep keeps them by stamp.
         self._latest: list[tuple[int, float, float] | None] = [None] * len(self.names)
         self._by_stamp: list[dict[int, tuple[float, float]]] = [{} for _ in self.names]
         self._cmd_subs = [
             self.create_subscription(TwistStamped, rel(Topics.cmd_vel(n)),
-                                     lambda msg, i=i: self._on_cmd(i, msg), qos.LOCKSTEP,
+                                     lambda msg, i=i: self._on_cmd(i, msg), qos.COMMANDS,
                                      event_callbacks=quiet_sub())
-            for i, n in enumerate(self.names)]
+            for i, n in enumerate(self.names)] if not self.external else []
         self.expected = validate.Expected.from_scenario(scenario, self._x_nodes, self._y_nodes)
         self._cmd_topics = [Topics.cmd_vel(n) for n in self.names]
         self.reporter = RejectionReporter(self, "plant", lambda: self.core.k * self.dt_ns)
         self.flood = validate.FloodGate()
-        self.peers = peers.PeerWatch(self, peers.inputs("plant", self.names),
+        if self.external:
+            self._setup_external(settings)
+        self.peers = peers.PeerWatch(self, peers.inputs("plant", self.names,
+                                                        external=self.external),
                                      str(settings["peer_check"]), self.reporter,
                                      NodeFailedError)
         self.done = False
@@ -105,7 +149,30 @@ class PlantNode(Node):
             self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
             f"plant: scenario '{scenario.name}', {len(self.names)} sensor(s), "
-            f"{mesh.n_dofs} states, dt {scenario.time.dt} s, {self.steps} steps, {self.mode}")
+            f"{mesh.n_dofs} states, dt {scenario.time.dt} s, {self.steps} steps, {self.mode}"
+            + (f", external vehicles (odometry in '{self.odom_frame}', {self.odom_time} time, "
+               f"odom_timeout {self.odom_timeout_ns / 1e9:g} s)" if self.external else ""))
+
+    def _setup_external(self, settings: Mapping[str, Any]) -> None:
+        """External vehicles: a pose history and an odometry subscription per sensor."""
+        self.odom_frame = str(settings["odom_frame"])
+        self.odom_time = str(settings["odom_time"])
+        self.odom_timeout_ns = codecs.ns_from_seconds(float(settings["odom_timeout"]))
+        self.odom_tolerance_ns = codecs.ns_from_seconds(float(settings["odom_future_tolerance"]))
+        offset = FrameOffset.from_sequence(settings["odom_offset"])
+        self.poses = [PoseHistory(self.odom_timeout_ns, offset) for _ in self.names]
+        self._odom_topics = [Topics.odom(n) for n in self.names]
+        self._epoch_ns = 0  # odom_time wall: the system time of step 0
+        self._withheld: list[str | None] = [None] * len(self.names)
+        self._withheld_since = [0] * len(self.names)
+        self._withheld_logged = [0.0] * len(self.names)
+        self._odom_subs = [
+            self.create_subscription(Odometry, rel(Topics.odom(n)),
+                                     lambda msg, i=i: self._on_odom(i, msg),
+                                     ODOM_QOS, event_callbacks=quiet_sub())
+            for i, n in enumerate(self.names)]
+        self._guidance_topics = [self.resolve_topic_name(rel(Topics.cmd_vel(n)))
+                                 for n in self.names]
 
     # ---------------------------------------------------------------- start gate
     def _check_gate(self) -> None:
@@ -116,17 +183,25 @@ class PlantNode(Node):
         ready = (all(sub.get_publisher_count() > 0 for sub in self._cmd_subs)
                  and self.pub_field.get_subscription_count() > 0
                  and self.pub_clock.get_subscription_count() >= self.min_clock_subscribers)
+        if self.external:  # the vehicles publish odometry; the guidance commands them
+            ready = (ready and all(sub.get_publisher_count() > 0 for sub in self._odom_subs)
+                     and all(self.count_publishers(t) > 0 for t in self._guidance_topics))
         if not ready:
             waited = (self.get_clock().now() - self._gate_since).nanoseconds / 1e9
             if waited > 5.0:
                 self._gate_since = self.get_clock().now()
-                self.get_logger().info("plant: waiting for the guidance (cmd_vel publishers) "
-                                       "and the observer (/plant/field subscriber)")
+                self.get_logger().info(
+                    "plant: waiting for the vehicles (<sensor>/odom publishers), the guidance "
+                    "(cmd_vel publishers) and the observer (/plant/field subscriber)"
+                    if self.external else "plant: waiting for the guidance (cmd_vel "
+                    "publishers) and the observer (/plant/field subscriber)")
             return
         self._gate.cancel()
         self.peers.poll()  # the graph as it starts: fail before the first step
         self.started = True
         self._progress = self._logged = time.monotonic()
+        if self.external:
+            self._epoch_ns = time.time_ns()
         if self.mode == "lockstep":
             self._watchdog = self.create_timer(min(0.1, self.wait_log_period),
                                                self._watch_peers)
@@ -144,9 +219,13 @@ class PlantNode(Node):
         observer waits for), then /clock and odometry, which nobody in the cycle waits on."""
         k = self.core.k
         stamp = k * self.dt_ns
+        if self.external:
+            self._read_external(stamp)
         meas = self.core.measurements()
         for i, pub in enumerate(self.pub_meas):
             x, y = meas.positions[i]
+            if x != x:  # external vehicles: withheld (NaN position), nothing to publish
+                continue
             pub.publish(codecs.encode_measurement(float(x), float(y), float(meas.values[i]),
                                                   stamp))
         self.pub_field.publish(codecs.encode_field(self._x_nodes, self._y_nodes,
@@ -202,6 +281,74 @@ class PlantNode(Node):
             self._publish()
             self._progress = self._logged = time.monotonic()
 
+    # ---------------------------------------------------------------- external vehicles
+    def _odom_present_ns(self) -> int:
+        """The present on the vehicles' clock: the current step (sim) or system time (wall)."""
+        return self.core.k * self.dt_ns if self.odom_time == "sim" else time.time_ns()
+
+    def _on_odom(self, i: int, msg: Odometry) -> None:
+        topic = self._odom_topics[i]
+        got = (self.flood.admit(topic)
+               or validate.check_odom(msg, self.odom_frame, self._odom_present_ns(),
+                                      self.odom_tolerance_ns))
+        if isinstance(got, Rejection):
+            self.reporter.reject(topic, got)
+            return
+        hist = self.poses[i]
+        if not hist.add(got.stamp_ns, got.x, got.y, got.yaw):
+            if hist.oldest_ns is not None and got.stamp_ns < hist.oldest_ns:
+                self.reporter.reject(topic, Rejection(
+                    Reasons.STALE, f"odom stamp {got.stamp_ns} ns is older than the "
+                    f"{len(hist)} samples kept (from {hist.oldest_ns} ns)"))
+            else:
+                self.reporter.reject(topic, validate.duplicate(got.stamp_ns))
+
+    def _read_external(self, stamp: int) -> None:
+        """Step k's readings at the vehicles' poses at its time (module docstring rules)."""
+        query = stamp if self.odom_time == "sim" else self._epoch_ns + stamp
+        lx, ly = self.scenario.domain.lx, self.scenario.domain.ly
+        positions: list[tuple[float, float] | None] = []
+        for i, hist in enumerate(self.poses):
+            pose = hist.at(query)
+            if pose is None:
+                age = hist.age_ns(query)
+                if age is None or age < 0:
+                    why = ("none", f"no odometry at or before t = {stamp / 1e9:g} s on "
+                           f"{self._odom_topics[i]} yet")
+                else:
+                    why = ("stale", f"its newest odometry is {age / 1e9:.3f} s old at t = "
+                           f"{stamp / 1e9:g} s (odom_timeout {self.odom_timeout_ns / 1e9:g} s)")
+                self._withhold(i, stamp, *why)
+                positions.append(None)
+            elif not (0.0 <= pose.x <= lx and 0.0 <= pose.y <= ly):
+                self._withhold(i, stamp, "outside",
+                               f"pose ({pose.x:.6g}, {pose.y:.6g}) m at t = {stamp / 1e9:g} s "
+                               f"is outside the domain [0, {lx:g}] x [0, {ly:g}] (the "
+                               "simulated plume exists inside it only)")
+                positions.append(None)
+            else:
+                if self._withheld[i] is not None:
+                    self.get_logger().info(
+                        f"plant: {self.names[i]}: readings resume at t = {stamp / 1e9:g} s "
+                        f"after {(stamp - self._withheld_since[i]) / 1e9:g} s withheld")
+                    self._withheld[i] = None
+                positions.append((pose.x, pose.y))
+        self.core.read_at(positions)
+
+    def _withhold(self, i: int, stamp: int, kind: str, detail: str) -> None:
+        """Say why sensor i's reading is withheld: once when an episode of one kind starts;
+        an outside-domain episode again every WITHHELD_LOG_PERIOD_S s while it lasts."""
+        now = time.monotonic()
+        new = self._withheld[i] != kind
+        if new:
+            if self._withheld[i] is None:
+                self._withheld_since[i] = stamp
+            self._withheld[i] = kind
+        elif kind != "outside" or now - self._withheld_logged[i] < WITHHELD_LOG_PERIOD_S:
+            return
+        self._withheld_logged[i] = now
+        self.get_logger().warning(f"plant: {self.names[i]}: reading withheld: {detail}")
+
     def _watch_peers(self) -> None:
         """Lockstep: while a command for the current step is missing, say which and for how
         long every ``wait_log_period`` s; give up after ``peer_timeout`` s (if > 0) with one
@@ -238,6 +385,13 @@ class PlantNode(Node):
         due = int(self._k0 + wall * self.rate / self.scenario.time.dt + 1e-9)
         timeout_ns = codecs.ns_from_seconds(self.command_timeout)
         for _ in range(min(due - self.core.k, MAX_CATCH_UP)):
+            if self.external:  # the vehicles move themselves
+                self.core.advance()
+                self.flood.reached(self.core.k)
+                self._publish()
+                if self.done:
+                    break
+                continue
             now = self.core.k * self.dt_ns
             cmds = np.zeros((len(self.names), 2))
             for i, latest in enumerate(self._latest):
@@ -256,6 +410,10 @@ class PlantNode(Node):
                 if not 0.0 < value <= 1000.0:
                     return SetParametersResult(successful=False,
                                                reason="rate: allowed (0, 1000]")
+                if self.external and self.odom_time == "wall" and value != 1.0:
+                    return SetParametersResult(
+                        successful=False, reason="rate: odom_time 'wall' needs rate 1.0 "
+                        "(wall-clock odometry stamps map onto step times one to one)")
                 self.rate = value
                 if self.started:
                     self._rebase()
