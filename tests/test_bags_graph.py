@@ -39,7 +39,7 @@ from hazard_bag.series import bag_scenario, load_run
 from hazard_core.scenario import Scenario, load_scenario
 from hazard_core.simulation import simulate
 from hazard_core.study import run_policy
-from hazard_msgs_py import codecs
+from hazard_msgs_py import codecs, qos
 from hazard_msgs_py.names import Topics
 
 pytestmark = [pytest.mark.ros, pytest.mark.filterwarnings(
@@ -215,7 +215,8 @@ def _replay(bag: Bag, tmp: Path, domain: int, launcher: Launcher, probe: Probe,
     path = _scenario_file(bag, tmp)
     procs = [launcher.node(n, domain, [*p("scenario", path), *p("use_sim_time", True)])
              for n in nodes]
-    recs = {t: probe.record(t, cls, WIDE) for t, cls in listen.items()}
+    recs = {t: probe.record(t, cls, qos.for_topic(t) if t.endswith('/cmd_vel') else WIDE)
+            for t, cls in listen.items()}  # cmd_vel is volatile: no transient-local reader
     probe.wait_matched(list(listen), procs)  # else the first cycles may pass it by
     if "guidance" in nodes:  # and the guidance must hear the observer from its first field
         want = 1 + (Topics.OBSERVER_ERROR in listen)  # the guidance (and the probe)

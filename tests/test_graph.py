@@ -208,7 +208,7 @@ def _record_mode_run(policy: str, workdir: Path) -> ModeRun:
     launcher = Launcher(workdir / "logs")
     probe = Probe(domain)
     try:
-        cmd = probe.record(Topics.cmd_vel(sensor), TwistStamped, qos.LOCKSTEP)
+        cmd = probe.record(Topics.cmd_vel(sensor), TwistStamped, qos.COMMANDS)
         meas = probe.record(Topics.measurement(sensor), PointCloud2, qos.LOCKSTEP)
         err = probe.record(Topics.OBSERVER_ERROR, PointCloud2, qos.LOCKSTEP)
         diag = probe.record(Topics.DIAGNOSTICS, DiagnosticArray, qos.DIAGNOSTICS)
@@ -217,7 +217,10 @@ def _record_mode_run(policy: str, workdir: Path) -> ModeRun:
         # is matched with the observer's and the guidance's outputs, and (its start gate,
         # min_clock_subscribers) has discovered the probe too.
         common = [*p("scenario", str(path)), *p("use_sim_time", True)]
-        procs = {n: launcher.node(n, domain, common) for n in ("observer", "guidance")}
+        # cmd_vel is volatile: the guidance holds its commands for the plant and this probe
+        procs = {n: launcher.node(n, domain, [*common, *(p("min_command_subscribers", 2)
+                                                         if n == "guidance" else [])])
+                 for n in ("observer", "guidance")}
         probe.wait_matched([Topics.OBSERVER_ERROR, Topics.cmd_vel(sensor), Topics.DIAGNOSTICS],
                            procs=procs.values())
         procs["plant"] = launcher.node("plant", domain, [

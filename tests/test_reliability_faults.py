@@ -88,10 +88,12 @@ def test_lockstep_guidance_restart_resumes_exactly(tmp_path: Path, domain_id: in
         "-p", f"topics:=[{', '.join(Topics.graph([x.name for x in scn.sensors]))}]"],
         ros_env(domain_id))
     sim = p("use_sim_time", True)
-    guidance_params = [*p("scenario", scn_path), *sim, *p("state_file", state)]
+    # cmd_vel is volatile: each guidance holds its commands for the plant and the recorder
+    guidance_params = [*p("scenario", scn_path), *sim, *p("state_file", state),
+                       *p("min_command_subscribers", 2)]
     procs = launcher.graph(domain_id, common=p("scenario", scn_path),
                            plant=[*p("wait_log_period", 0.5), *p("min_clock_subscribers", 3)],
-                           observer=sim, guidance=[*sim, *p("state_file", state)])
+                           observer=sim, guidance=guidance_params[2:])
     dt = codecs.ns_from_seconds(scn.time.dt)
 
     def saved_step() -> int:

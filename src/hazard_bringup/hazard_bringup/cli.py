@@ -3,7 +3,8 @@
     hazard run [SCENARIO] [--policy binary|ternary|both] [--mode lockstep|realtime] [--rate R]
                [--duration S] [--sensors N] [--domain-id N] [--discovery-range R]
                [--partition NAME|none] [--namespace NS] [--json] [--log-dir DIR]
-               [--record PATH [--compression none|zstd|lz4]]
+               [--record PATH [--compression none|zstd|lz4]] [--vehicles simulated|external]
+               [--odom-time sim|wall]
 
 Starts hazard_plant, hazard_observer and hazard_guidance as separate OS processes with the
 scenario's parameters, isolated from other ROS graphs (:mod:`hazard_bringup.isolation`): on a
@@ -168,9 +169,14 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     ahead = ["-p", "max_steps_ahead:=2"] if args.mode == "lockstep" else []
     params = {
         "plant": [*strict, "-p", f"mode:={args.mode}", "-p", f"rate:={float(args.rate)}",
-                  "-p", f"min_clock_subscribers:={clock_listeners}"],
+                  "-p", f"min_clock_subscribers:={clock_listeners}",
+                  "-p", f"vehicles:={args.vehicles}",
+                  *(["-p", f"odom_time:={args.odom_time}"] if args.vehicles == "external"
+                    else [])],
         "observer": [*strict, *ahead, "-p", "use_sim_time:=true"],
-        "guidance": [*strict, *ahead, "-p", "use_sim_time:=true"],
+        # cmd_vel is volatile: with a recorder the first commands wait for it too
+        "guidance": [*strict, *ahead, "-p", "use_sim_time:=true",
+                     "-p", f"min_command_subscribers:={1 + (bag is not None)}"],
     }
     nodes = list(NODES)
     if bag is not None:
@@ -185,7 +191,8 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
                ROS_AUTOMATIC_DISCOVERY_RANGE=args.discovery_range)
     log_dir = Path(args.log_dir) / policy if args.log_dir else workdir / policy
     graph = NodeGraph(params, env, log_dir, nodes)
-    monitor = RunMonitor(scn, namespace=ns, clock_topic=clock)
+    monitor = RunMonitor(scn, namespace=ns, clock_topic=clock,
+                         external=args.vehicles == "external")
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
     t0 = time.monotonic()
@@ -330,7 +337,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub.add_parser("report", help="figures and report.md from bags (hazard report -h)")
     r.add_argument("scenario", nargs="?", default="paper", help="'paper' or a scenario YAML")
     r.add_argument("--policy", choices=("binary", "ternary", "both"), default="both")
-    r.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    r.add_argument("--mode", choices=("lockstep", "realtime"),
+                   help="lockstep (default) or realtime (the default with --vehicles external)")
+    r.add_argument("--vehicles", choices=("simulated", "external"), default="simulated",
+                   help="simulated (default: the plant moves the sensors) or external: no "
+                   "simulated vehicles; each vehicle stack publishes its own <sensor>/odom, "
+                   "takes <sensor>/cmd_vel from the guidance, and the plant reads the plume at "
+                   "its pose (the plant's vehicles: external; mode realtime, and the default "
+                   "DDS partition unless --partition says otherwise, so the vehicles see the "
+                   "run)")
+    r.add_argument("--odom-time", choices=("sim", "wall"), default="sim",
+                   help="--vehicles external: the clock of the vehicles' odometry stamps: sim "
+                   "(default: they run on the run's /clock, use_sim_time) or wall (system "
+                   "time, as a real vehicle stack stamps; needs --rate 1)")
     r.add_argument("--rate", type=float, default=1.0,
                    help="realtime: sim seconds per wall second (default 1)")
     r.add_argument("--duration", type=float, help="override time.t_end (s)")
@@ -367,6 +386,20 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="chunk compression of --record (default zstd)")
     r.add_argument("--stall-timeout", type=float, default=20.0, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    external = args.vehicles == "external"
+    if external and args.mode == "lockstep":
+        print("hazard run: error: --vehicles external needs --mode realtime, got --mode "
+              "lockstep (lockstep steps on the commands of simulated vehicles)",
+              file=sys.stderr)
+        return EXIT_USAGE
+    if args.mode is None:
+        args.mode = "realtime" if external else "lockstep"
+    if args.odom_time == "wall" and not (external and args.rate == 1.0):
+        print(f"hazard run: error: --odom-time wall needs --vehicles external and --rate 1, got "
+              f"--vehicles {args.vehicles} --rate {args.rate:g}", file=sys.stderr)
+        return EXIT_USAGE
+    if external and args.partition is None:
+        args.partition = "none"  # the vehicle stacks are in the default partition
     if not (args.rate > 0 and math.isfinite(args.rate)):
         print(f"hazard run: error: --rate {args.rate}: allowed > 0", file=sys.stderr)
         return EXIT_USAGE

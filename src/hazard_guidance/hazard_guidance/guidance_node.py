@@ -15,6 +15,20 @@ sends NaN. Every input must come from the plant or the observer (or the bag play
 (:mod:`hazard_msgs_py.peers`, checked every 0.5 s; with ``peer_check`` ``fail`` another
 publisher makes the node exit 1 naming it).
 
+Commands (:mod:`hazard_msgs_py.commands`, issue 10 point 4): each core command goes through
+the speed limit (the vehicle's v_max per axis), the geofence (``geofence``, default the
+domain: a command that would leave it in one step is clipped at its edge), the frame
+(``command_frame`` map, or base_link rotated by the latest ``<sensor>/odom`` yaw) and the
+kind (``vehicle_kind`` holonomic or unicycle); with the defaults this is the identity for
+every command that stays in the domain, so the lockstep graph equals the core. ``cmd_vel`` is
+VOLATILE (no old command reaches a late subscriber) and stamped with the graph's clock (t_k
+for step k); the commands of each cmd_vel are held, in order, until it has
+``min_command_subscribers`` subscribers. An explicit zero goes out for an inoperative sensor
+(every step), on SIGINT/SIGTERM or a failure (the node's last words, sent before it is
+destroyed), and while the sensor's odometry (once it has come) or the estimate is older than
+``input_timeout`` on the node clock (a steady 20 Hz check sends the zero, stamped now, as
+soon as an input goes stale, and warns once per episode naming the topic and its age).
+
 With ``state_file`` set, the guidance writes its state (each sensor's mass, last reading, mode
 and events; hazard_core.Guidance.state) there after every step, and a guidance started on an
 existing file resumes from it: a sensor's exposure is physical and is never reset. The steps
@@ -29,6 +43,8 @@ import hashlib
 import json
 import os
 import sys
+import time
+from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -36,16 +52,21 @@ from typing import Any
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
 from hazard_core.guidance import Guidance
 from hazard_core.policy import Mode
 from hazard_core.scenario import Scenario
-from hazard_msgs_py import codecs, peers, qos, validate
+from hazard_msgs_py import codecs, commands, peers, qos, validate
 from hazard_msgs_py.codecs import FieldData, Measurement, SensorHealth
-from hazard_msgs_py.names import Topics, status_prefix
+from hazard_msgs_py.names import Frames, Topics, status_prefix
 from hazard_msgs_py.runtime import (
+    LAST_WORDS_S,
     ConfigError,
     NodeFailedError,
     RejectionReporter,
@@ -59,6 +80,10 @@ from hazard_msgs_py.runtime import (
 from hazard_msgs_py.sync import StampSync
 
 ERROR = "/error"
+SAFETY_PERIOD_S = 0.05
+"""Steady period (s) of the input-age check and of the release of held commands."""
+HOLD_LOG_S = 5.0
+"""While commands are held for missing cmd_vel subscribers, say so this often (s)."""
 
 rel = Topics.relative  # every endpoint is relative to the node's namespace
 
@@ -117,8 +142,15 @@ class GuidanceNode(Node):
         self.mesh = self.core.mesh
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
+        # settings validated together by params (commands.CommandShaper, input_timeout > dt)
+        self.shaper = commands.CommandShaper.from_settings(settings, scenario.domain.lx,
+                                                           scenario.domain.ly)
+        self.v_max = [s.vehicle.v_max for s in scenario.sensors]
+        self.input_timeout_ns = codecs.ns_from_seconds(float(settings["input_timeout"]))
+        self.min_subscribers = int(settings["min_command_subscribers"])
+        self.max_ahead_ns = int(settings["max_steps_ahead"]) * self.dt_ns
         self.sync: StampSync[Measurement | FieldData] = StampSync([*self.names, ERROR])
-        self.pub_cmd = [self.create_publisher(TwistStamped, rel(Topics.cmd_vel(n)), qos.LOCKSTEP,
+        self.pub_cmd = [self.create_publisher(TwistStamped, rel(Topics.cmd_vel(n)), qos.COMMANDS,
                                               event_callbacks=quiet_pub()) for n in self.names]
         self.pub_diag = self.create_publisher(DiagnosticArray, rel(Topics.DIAGNOSTICS),
                                               qos.DIAGNOSTICS, event_callbacks=quiet_pub())
@@ -128,6 +160,20 @@ class GuidanceNode(Node):
                                      event_callbacks=quiet_sub())
         self.create_subscription(PointCloud2, rel(Topics.OBSERVER_ERROR), self._on_error,
                                  qos.FIELDS, event_callbacks=quiet_sub())
+        # each sensor's newest odometry: (stamp ns, x m, y m, yaw rad, child frame)
+        self.odom: list[tuple[int, float, float, float, str] | None] = [None] * len(self.names)
+        for i, n in enumerate(self.names):
+            self.create_subscription(Odometry, rel(Topics.odom(n)),
+                                     lambda msg, i=i: self._on_odom(i, msg), qos.ODOMETRY_IN,
+                                     event_callbacks=quiet_sub())
+        self.newest_error: int | None = None
+        self.stale: list[str | None] = [None] * len(self.names)  # why, during an episode
+        self.held: list[deque[TwistStamped]] = [deque(maxlen=qos.COMMANDS.depth)
+                                                for _ in self.names]
+        self.released = [self.min_subscribers == 0] * len(self.names)
+        self._held_logged = time.monotonic()
+        self.create_timer(SAFETY_PERIOD_S, self._watch,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.expected = validate.Expected.from_scenario(scenario, self.mesh.x_nodes,
                                                         self.mesh.y_nodes)
         self.meters = dict(zip(self.names, self.core.meters, strict=True))
@@ -191,7 +237,161 @@ class GuidanceNode(Node):
         got = self.intake.offer(Topics.OBSERVER_ERROR, ERROR, lambda w: validate.check_field(
             msg, self.expected, w, "error field"))
         if got is not None:
+            self.newest_error = max(self.newest_error or 0, got.stamp_ns)
             self._process(self.sync.add(ERROR, got.stamp_ns, got))
+
+    # ---------------------------------------------------------------- safe commands
+    def _now_ns(self) -> int:
+        """The node clock (sim time with use_sim_time; 0 before the first /clock), int ns."""
+        now: int = self.get_clock().now().nanoseconds
+        return now
+
+    def _on_odom(self, i: int, msg: Odometry) -> None:
+        """Keep sensor i's newest odometry (frame map, finite, not from the future beyond
+        max_steps_ahead steps of the node clock); a bad one is counted and dropped."""
+        topic = Topics.odom(self.names[i])
+        now = self._now_ns()
+        if msg.header.frame_id != Frames.MAP:
+            got: validate.OdomPose | validate.Rejection = validate.Rejection(
+                validate.Reasons.FRAME, f"odom frame_id {msg.header.frame_id!r}, expected "
+                f"{Frames.MAP!r} (the guidance takes odometry in the map frame)")
+        else:
+            got = validate.check_odom(msg, Frames.MAP, 2**62, 0)
+        if not isinstance(got, validate.Rejection) and now > 0 \
+                and got.stamp_ns > now + self.max_ahead_ns:
+            got = validate.Rejection(validate.Reasons.FUTURE, (
+                f"odom stamp {got.stamp_ns / 1e9:.9g} s is more than max_steps_ahead = "
+                f"{self.max_ahead_ns // self.dt_ns} steps after the node's time "
+                f"{now / 1e9:.9g} s"))
+        if isinstance(got, validate.Rejection):
+            self.reporter.reject(topic, got)
+            return
+        last = self.odom[i]
+        if last is None or got.stamp_ns >= last[0]:
+            child = str(msg.child_frame_id) or Frames.base_link(self.names[i])
+            self.odom[i] = (got.stamp_ns, got.x, got.y, got.yaw, child)
+
+    def _stale(self, i: int, now: int, estimate_ns: int | None) -> bool:
+        """Whether sensor i's inputs are older than input_timeout at ``now`` (node clock):
+        its odometry (once one has come) or the estimate stamped ``estimate_ns``. Starts and
+        ends the sensor's stale episode, with one log line naming the topic and its age."""
+        why = None
+        if self.input_timeout_ns > 0 and now > 0:
+            limit = f"input_timeout {self.input_timeout_ns / 1e9:g} s"
+            odom = self.odom[i]
+            if odom is not None and now - odom[0] > self.input_timeout_ns:
+                why = (f"{self.resolve_topic_name(rel(Topics.odom(self.names[i])))} is "
+                       f"{(now - odom[0]) / 1e9:.3g} s old ({limit})")
+            elif estimate_ns is not None and now - estimate_ns > self.input_timeout_ns:
+                why = (f"{self.resolve_topic_name(rel(Topics.OBSERVER_ERROR))} is "
+                       f"{(now - estimate_ns) / 1e9:.3g} s old ({limit})")
+        name = self.names[i]
+        if why is not None and self.stale[i] is None:
+            self.get_logger().warning(f"guidance: {name}: {why}: zero velocity until it is "
+                                      "fresh again")
+        elif why is None and self.stale[i] is not None:
+            self.get_logger().info(f"guidance: {name}: inputs fresh again; commands resume")
+        self.stale[i] = why
+        return why is not None
+
+    def _watch(self) -> None:
+        """Every SAFETY_PERIOD_S (steady): release held commands whose cmd_vel now has its
+        subscribers, and send the zero to a sensor whose inputs have just gone stale."""
+        self._release()
+        now = self._now_ns()
+        for i in range(len(self.names)):
+            was = self.stale[i]
+            if self._stale(i, now, self.newest_error) and was is None:
+                self._send(i, self._encode(i, self.shaper.zero(), now))
+
+    def _release(self) -> None:
+        """Publish, in order, the held commands of each cmd_vel that has its subscribers;
+        those stamped more than input_timeout before the newest held one are dropped (in
+        lockstep the held commands are a few consecutive steps, since the plant waits for
+        them; in realtime a vehicle that joins late gets at most input_timeout of them)."""
+        waiting = []
+        for i, pub in enumerate(self.pub_cmd):
+            if self.released[i]:
+                continue
+            count = pub.get_subscription_count()
+            if count >= self.min_subscribers:
+                self.released[i] = True
+                newest = max(codecs.ns_from_stamp(m.header.stamp) for m in self.held[i]) \
+                    if self.held[i] else 0
+                dropped = 0
+                while self.held[i]:
+                    msg = self.held[i].popleft()
+                    age = newest - codecs.ns_from_stamp(msg.header.stamp)
+                    if self.input_timeout_ns > 0 and age > self.input_timeout_ns:
+                        dropped += 1  # input_timeout older than the newest: never sent
+                        continue
+                    pub.publish(msg)
+                if dropped:
+                    self.get_logger().warning(
+                        f"guidance: {pub.topic_name} has its subscribers: dropped {dropped} "
+                        "held command(s) more than input_timeout older than the newest")
+            elif self.held[i]:
+                waiting.append(f"{len(self.held[i])} on {pub.topic_name} ({count} "
+                               "subscriber(s))")
+        t = time.monotonic()
+        if waiting and t - self._held_logged >= HOLD_LOG_S:
+            self._held_logged = t
+            self.get_logger().info(f"guidance: holding commands until each cmd_vel has "
+                                   f"{self.min_subscribers} subscriber(s): {'; '.join(waiting)}")
+
+    def _send(self, i: int, msg: TwistStamped) -> None:
+        """Publish on sensor i's cmd_vel, or hold it (in order) until the topic has
+        min_command_subscribers subscribers."""
+        if not self.released[i]:
+            self.held[i].append(msg)
+            self._release()
+            return
+        self.pub_cmd[i].publish(msg)
+
+    def _encode(self, i: int, cmd: commands.VehicleCommand, stamp_ns: int) -> TwistStamped:
+        """The TwistStamped of ``cmd``: frame map, or the odometry's child frame (the body)."""
+        odom = self.odom[i]
+        frame = Frames.MAP if cmd.frame == "map" else \
+            (odom[4] if odom is not None else Frames.base_link(self.names[i]))
+        msg = codecs.encode_cmd_vel(cmd.linear_x, cmd.linear_y, stamp_ns, frame)
+        msg.twist.angular.z = cmd.angular_z
+        return msg
+
+    def _command(self, i: int, vx: float, vy: float, meas: Measurement, stamp_ns: int,
+                 now: int) -> TwistStamped:
+        """Sensor i's command for step ``stamp_ns``: the core's (vx, vy) through the pipeline
+        (commands.CommandShaper.shape) at the newer of the step's measured position and the
+        odometry, or the zero while its inputs are stale."""
+        if self._stale(i, now, stamp_ns):
+            return self._encode(i, self.shaper.zero(), stamp_ns)
+        odom = self.odom[i]
+        x, y = (odom[1], odom[2]) if odom is not None and odom[0] > stamp_ns else (meas.x, meas.y)
+        try:
+            cmd = self.shaper.shape(vx, vy, x=x, y=y, yaw=odom[3] if odom else None,
+                                    dt=self.scenario.time.dt, v_max=self.v_max[i])
+        except commands.CommandError as exc:  # a validated position: should not happen
+            self.get_logger().error(f"guidance: {self.names[i]}: {exc}: zero velocity")
+            cmd = self.shaper.zero()
+        return self._encode(i, cmd, stamp_ns)
+
+    def last_words(self) -> None:
+        """Before the node goes (SIGINT, SIGTERM, a failure; hazard_msgs_py.runtime.run): a
+        zero on every cmd_vel, stamped with the node clock. rmw_fastrtps publishes
+        synchronously (the sample is on the wire when publish returns); the writer then stays
+        up to LAST_WORDS_S for its readers' acknowledgements (Fast DDS acknowledges on its
+        heartbeat, every few seconds by default, so often not within that bound). Commands
+        still held are dropped: they would be stale."""
+        now = max(self._now_ns(), 0)
+        for i, pub in enumerate(self.pub_cmd):
+            self.held[i].clear()
+            pub.publish(self._encode(i, self.shaper.zero(), now))
+        readers = sum(pub.get_subscription_count() for pub in self.pub_cmd)
+        deadline = time.monotonic() + LAST_WORDS_S
+        acked = all([pub.wait_for_all_acked(Duration(nanoseconds=max(
+            0, int((deadline - time.monotonic()) * 1e9)))) for pub in self.pub_cmd])
+        self.get_logger().info(
+            f"guidance: stopped: zero velocity sent on every cmd_vel ({readers} reader(s), "
+            + ("acknowledged)" if acked else f"not yet acknowledged after {LAST_WORDS_S:g} s)"))
 
     def _process(self, ready: list[tuple[int, dict[str, Measurement | FieldData]]]) -> None:
         for stamp, items in ready:
@@ -211,9 +411,12 @@ class GuidanceNode(Node):
             if self.catching_up and stamp >= self.newest_reading:
                 self.catching_up = False
             if not self.catching_up:
-                for i, pub in enumerate(self.pub_cmd):  # inoperative sensors get zero
+                now = self._now_ns()
+                for i in range(len(self.pub_cmd)):  # inoperative sensors get zero
                     vx, vy = out.commands[i]
-                    pub.publish(codecs.encode_cmd_vel(float(vx), float(vy), stamp))
+                    m = meas[i]
+                    assert isinstance(m, Measurement)
+                    self._send(i, self._command(i, float(vx), float(vy), m, stamp, now))
             events: dict[str, list[tuple[float, str, float]]] = {n: [] for n in self.names}
             for name, ev in out.events:
                 events[name].append((ev.t, ev.mode.value, ev.m))
@@ -229,7 +432,7 @@ class GuidanceNode(Node):
 
 
 def main(args: Sequence[str] | None = None) -> None:
-    sys.exit(run(GuidanceNode, "guidance", args))
+    sys.exit(run(GuidanceNode, "guidance", args, last_words=True))
 
 
 if __name__ == "__main__":

@@ -35,7 +35,15 @@ from hazard_core.scenario import (
     scenario_from_dict,
     unflatten,
 )
+from hazard_msgs_py.commands import (
+    COMMAND_FRAMES,
+    VEHICLE_KINDS,
+    CommandError,
+    CommandShaper,
+    check_input_timeout,
+)
 from hazard_msgs_py.exceptions import HazardMsgsError
+from hazard_msgs_py.poses import FrameOffset, PoseError
 
 
 class ParameterError(HazardMsgsError, ValueError):
@@ -87,6 +95,17 @@ PEER_CHECK_SPEC = Spec("peer_check", "Publishers of the inputs other than the gr
 LOOK_AHEAD_SPEC = Spec("max_steps_ahead", "An input stamped more than this many steps after "
                        "the node's time is rejected as future (hazard run's lockstep: 2)", "",
                        1, 100000)
+INTAKE_SPECS = (
+    Spec("intake", "grid (the plant's readings, stamped k dt and paired by stamp: the lockstep "
+         "and realtime graphs) or stamped (readings at any stamp from any source; the node "
+         "steps on its own clock: hazard_msgs_py.intake)"),
+    Spec("max_latency", "Stamped intake: a step is closed this long after its time; a "
+         "reading that comes later is dropped as stale", "s", 0.0, 60.0),
+    Spec("reading_gap", "Stamped intake: no reading from a sensor for this long is a gap, "
+         "reported on /diagnostics and in the log", "s", 0.0, math.inf),
+    Spec("future_tolerance", "Stamped intake: a reading stamped more than this after the "
+         "node's clock is dropped as future", "s", 0.0, 60.0),
+)
 NODE_SPECS: dict[str, tuple[Spec, ...]] = {
     "plant": (
         Spec("mode", "lockstep (step once every sensor's command for the step is in) or "
@@ -102,31 +121,86 @@ NODE_SPECS: dict[str, tuple[Spec, ...]] = {
              "long (0: wait for ever)", "s", 0.0, math.inf),
         Spec("wait_log_period", "Lockstep: while a command is missing, say so this often", "s",
              0.0, math.inf),
+        Spec("vehicles", "simulated (the plant moves the sensors by cmd_vel) or external (each "
+             "vehicle publishes its own <sensor>/odom and the plant reads the field at the pose "
+             "interpolated to each step; mode realtime only)"),
+        Spec("odom_frame", "External vehicles: the frame_id their odometry must carry; other "
+             "frames are rejected"),
+        Spec("odom_offset", "External vehicles: the pose [dx, dy, dyaw] of odom_frame in map "
+             "(m, m, rad): map = R(dyaw) odom + (dx, dy)", "m, m, rad",
+             range="three finite numbers"),
+        Spec("odom_timeout", "External vehicles: a reading is withheld while the newest "
+             "odometry is older than this at the step's time", "s", 0.0, math.inf),
+        Spec("odom_time", "External vehicles: the clock of their odometry stamps: sim (they "
+             "run on /clock, use_sim_time) or wall (system time; step k is at the plant's start "
+             "+ k dt, so rate must be 1)"),
+        Spec("odom_future_tolerance", "External vehicles: odometry stamped later than the "
+             "plant's present by more than this is rejected as future", "s", 0.0, math.inf),
         PEER_CHECK_SPEC,
         MAX_MEMORY_SPEC,
     ),
-    "observer": (PEER_CHECK_SPEC, LOOK_AHEAD_SPEC, MAX_MEMORY_SPEC),
+    "observer": (PEER_CHECK_SPEC, LOOK_AHEAD_SPEC, MAX_MEMORY_SPEC, *INTAKE_SPECS,
+                 Spec("reading_hold", "Stamped intake, Luenberger observer: a reading is "
+                      "injected for at most this long after its stamp (a Kalman filter takes "
+                      "each reading once)", "s", 0.0, 60.0)),
     "guidance": (
         PEER_CHECK_SPEC,
         LOOK_AHEAD_SPEC,
         MAX_MEMORY_SPEC,
+        *INTAKE_SPECS,
         Spec("state_file", "Keep each sensor's mass and mode here after every step and resume "
              "from it on start ('': none)"),
+        Spec("command_frame", "cmd_vel frame: map (world ENU velocity, as ArduPilot's "
+             "/ap/cmd_vel takes it) or base_link (rotated into the body frame by the odometry "
+             "yaw; zero until the first odometry)"),
+        Spec("vehicle_kind", "holonomic (linear.x, linear.y) or unicycle (linear.x, angular.z "
+             "from the unicycle gains, for differential-drive bases; needs command_frame "
+             "base_link)"),
+        Spec("unicycle_k_v", "Unicycle: linear.x = k_v x (desired velocity along the heading), "
+             "clipped to [0, v_max]", "", 0.0, 100.0),
+        Spec("unicycle_k_w", "Unicycle: angular.z = k_w x (heading error), clipped to "
+             "+-unicycle_w_max", "1/s", 0.0, 100.0),
+        Spec("unicycle_w_max", "Unicycle: turn-rate limit", "rad/s", 0.0, 100.0),
+        Spec("geofence", "[xmin, ymin, xmax, ymax] inside the domain: a command that would "
+             "take a vehicle out of it in one step is clipped at its edge ([]: the domain)",
+             "m", range="[] or a rectangle in the domain"),
+        Spec("input_timeout", "A sensor's commands are zero while its <sensor>/odom (once it "
+             "has come) or the estimate is older than this on the node clock (0: off; else "
+             "more than time.dt and than the odometry period; the default is two steps "
+             "where time.dt >= 1 s)", "s", 0.0, math.inf),
+        Spec("min_command_subscribers", "Hold the commands of each cmd_vel, in order, until it "
+             "has this many subscribers (cmd_vel is volatile: hazard run --record: 2, the plant "
+             "and the recorder)", "", 0, 1000),
     ),
 }
 NODE_DEFAULTS: dict[str, dict[str, Any]] = {
     "plant": {"mode": "lockstep", "rate": 1.0, "command_timeout": 0.5, "odom_every": 1,
               "min_clock_subscribers": 0, "peer_timeout": 0.0, "wait_log_period": 5.0,
+              "vehicles": "simulated", "odom_frame": "map", "odom_offset": [0.0, 0.0, 0.0],
+              "odom_timeout": 0.5, "odom_time": "sim", "odom_future_tolerance": 0.05,
               "peer_check": "warn", "max_memory": 0},
-    "observer": {"peer_check": "warn", "max_steps_ahead": 100, "max_memory": 0},
+    "observer": {"peer_check": "warn", "max_steps_ahead": 100, "max_memory": 0,
+                 "intake": "grid", "max_latency": 0.2, "reading_gap": 2.0,
+                 "future_tolerance": 0.05, "reading_hold": 0.25},
     "guidance": {"peer_check": "warn", "max_steps_ahead": 100, "max_memory": 0,
-                 "state_file": ""},
+                 "intake": "grid", "max_latency": 0.2, "reading_gap": 2.0,
+                 "future_tolerance": 0.05,
+                 "state_file": "", "command_frame": "map", "vehicle_kind": "holonomic",
+                 "unicycle_k_v": 1.0, "unicycle_k_w": 2.0, "unicycle_w_max": 1.5,
+                 "geofence": [], "input_timeout": 1.0, "min_command_subscribers": 1},
 }
 CHOICES: dict[str, tuple[str, ...]] = {"mode": ("lockstep", "realtime"),
-                                       "peer_check": ("fail", "warn", "off")}
-ZERO_ALLOWED = frozenset({"peer_timeout"})
+                                       "peer_check": ("fail", "warn", "off"),
+                                       "vehicles": ("simulated", "external"),
+                                       "odom_time": ("sim", "wall"),
+                                       "command_frame": COMMAND_FRAMES,
+                                       "vehicle_kind": VEHICLE_KINDS,
+                                       "intake": ("grid", "stamped")}
+ZERO_ALLOWED = frozenset({"peer_timeout", "odom_timeout", "odom_future_tolerance",
+                          "input_timeout", "max_latency", "future_tolerance", "reading_hold"})
 """Float settings whose lower bound is allowed itself (0 = off)."""
-ROS_BUILTIN = ("use_sim_time", "start_type_description_service")
+ROS_BUILTIN = ("use_sim_time", "start_type_description_service", "autostart")
+"""Parameters that rclpy (or hazard_msgs_py.lifecycle: ``autostart``) declares itself."""
 
 
 def spec_for(name: str, node: str) -> Spec | None:
@@ -177,6 +251,8 @@ def resolve(node: str, overrides: Mapping[str, Any]) -> tuple[Scenario, dict[str
     full["rationale"] = rationale
     scenario = scenario_from_dict(full)
     _check_stamps(scenario)
+    _check_combination(node, node_settings, overrides)
+    _check_commands(node, scenario, node_settings, "input_timeout" in overrides)
     footprint.check(scenario, footprint.estimate(scenario).node(node),
                     node_settings["max_memory"] or None, f"the {node} node")
     return scenario, node_settings
@@ -200,9 +276,80 @@ def _check_stamps(scenario: Scenario) -> None:
                              "Time, whose sec is int32)")
 
 
+EXTERNAL_ONLY = ("odom_frame", "odom_offset", "odom_timeout", "odom_time",
+                 "odom_future_tolerance")
+"""Plant settings that only external vehicles use."""
+SIMULATED_ONLY = ("command_timeout", "odom_every")
+"""Plant settings that only simulated vehicles use (the plant takes no command and publishes
+no odometry with external ones)."""
+
+
+def _check_combination(node: str, settings: Mapping[str, Any],
+                       given: Mapping[str, Any]) -> None:
+    """Settings that are each fine but not together: a setting given for the other kind of
+    vehicles (it would have no effect), external vehicles without mode realtime (lockstep
+    steps on the commands of simulated vehicles), wall-clock odometry without rate 1 (its
+    stamps are mapped onto step times by a fixed offset)."""
+    if node != "plant":
+        return
+    vehicles = settings["vehicles"]
+    unused = [k for k in (SIMULATED_ONLY if vehicles == "external" else EXTERNAL_ONLY)
+              if k in given]
+    if unused:
+        raise ParameterError(f"parameter '{unused[0]}' has no effect with 'vehicles' = "
+                             f"{vehicles!r}: allowed only with 'vehicles' = "
+                             f"{'simulated' if vehicles == 'external' else 'external'!r}")
+    if vehicles != "external":
+        return
+    if settings["mode"] != "realtime":
+        raise ParameterError(f"parameter 'vehicles' = 'external' needs parameter 'mode' = "
+                             f"'realtime', got 'mode' = {settings['mode']!r} (lockstep steps "
+                             "on the commands of simulated vehicles)")
+    if settings["odom_time"] == "wall" and settings["rate"] != 1.0:
+        raise ParameterError(f"parameter 'odom_time' = 'wall' needs parameter 'rate' = 1.0, got "
+                             f"'rate' = {settings['rate']!r} (wall-clock odometry stamps map onto "
+                             "step times one to one)")
+
+
+def _check_commands(node: str, scenario: Scenario, settings: dict[str, Any],
+                    timeout_given: bool = True) -> None:
+    """The guidance's command settings together (hazard_msgs_py.commands): unicycle needs
+    base_link, the geofence lies in the domain (``[]`` becomes the domain, so the declared
+    parameter shows the fence in use), input_timeout is 0 or more than time.dt. The default
+    input_timeout (1 s) becomes two steps where a step is at least that long."""
+    if node != "guidance":
+        return
+    dt = scenario.time.dt
+    if not timeout_given and 0.0 < settings["input_timeout"] <= dt:
+        settings["input_timeout"] = 2.0 * dt
+    try:
+        shaper = CommandShaper.from_settings(settings, scenario.domain.lx, scenario.domain.ly)
+        check_input_timeout(settings["input_timeout"], scenario.time.dt)
+    except CommandError as exc:
+        raise ParameterError(str(exc)) from None
+    settings["geofence"] = shaper.fence.as_list()
+
+
 def _check_setting(node: str, key: str, value: Any) -> Any:
     spec = spec_for(key, node)
     default = NODE_DEFAULTS[node][key]
+    if key == "geofence":  # its rectangle is checked with the domain (_check_commands)
+        if not isinstance(value, list) or any(
+                isinstance(v, bool) or not isinstance(v, int | float) for v in value):
+            raise ParameterError(f"parameter '{key}' = {value!r}: allowed [] (the domain) or "
+                                 "[xmin, ymin, xmax, ymax] (m)")
+        return [float(v) for v in value]
+    if key == "odom_offset":
+        if not isinstance(value, list):
+            raise ParameterError(f"parameter '{key}' = {value!r}: allowed [dx, dy, dyaw], three "
+                                 "finite numbers (m, m, rad)")
+        try:
+            off = FrameOffset.from_sequence(value)
+        except PoseError as exc:
+            raise ParameterError(str(exc)) from None
+        return [off.dx, off.dy, off.dyaw]
+    if key == "odom_frame" and not (isinstance(value, str) and value):
+        raise ParameterError(f"parameter '{key}' = {value!r}: allowed a non-empty frame id")
     if isinstance(default, str) and key not in CHOICES:
         if not isinstance(value, str):
             raise ParameterError(f"parameter '{key}' = {value!r}: allowed a string")

@@ -20,7 +20,8 @@ from rclpy.qos import (
 
 from hazard_msgs_py.names import Topics
 
-__all__ = ["CLOCK", "DIAGNOSTICS", "FIELDS", "LOCKSTEP", "STREAM", "for_topic"]
+__all__ = ["CLOCK", "COMMANDS", "DIAGNOSTICS", "FIELDS", "LOCKSTEP", "ODOMETRY_IN", "READINGS",
+           "STREAM", "for_topic"]
 
 
 def _reliable(depth: int, durability: DurabilityPolicy) -> QoSProfile:
@@ -47,6 +48,31 @@ race between three processes); the nodes key everything by stamp and drop stamps
 already passed, so replayed history is harmless.
 """
 
+COMMANDS: Final[QoSProfile] = _reliable(1000, DurabilityPolicy.VOLATILE)
+"""``<sensor>/cmd_vel``: RELIABLE, KEEP_LAST 1000, VOLATILE.
+
+VOLATILE because an old command must never reach a vehicle: a subscriber that matches late
+(a vehicle stack started after the guidance, a restarted controller) gets only the commands
+published after it matched, never the writer's history. KEEP_LAST 1000 as :data:`LOCKSTEP`: how
+far a matched but slow reader (the plant, a recorder) may lag before it loses commands. A
+VOLATILE writer matches VOLATILE readers only, so every cmd_vel subscriber uses this profile
+(or any VOLATILE one). Who must see the first commands is matched before they go out: the
+guidance holds its commands until each cmd_vel has ``min_command_subscribers`` subscribers,
+and the plant starts only once it has the guidance's cmd_vel writers.
+"""
+
+ODOMETRY_IN: Final[QoSProfile] = QoSProfile(  # type: ignore[no-untyped-call]
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+    liveliness=LivelinessPolicy.AUTOMATIC,
+)
+"""The guidance's ``<sensor>/odom`` subscription: BEST_EFFORT, KEEP_LAST 10, VOLATILE, which
+matches every odometry writer (the plant's RELIABLE TRANSIENT_LOCAL one, and a vehicle stack's
+BEST_EFFORT sensor-data or RELIABLE VOLATILE one). The guidance needs only the newest pose and
+its age, so a lost sample costs nothing and old history is of no use."""
+
 FIELDS: Final[QoSProfile] = _reliable(100, DurabilityPolicy.TRANSIENT_LOCAL)
 """Fields (``/plant/field``, ``/observer/estimate``, ``/observer/error``): as
 :data:`LOCKSTEP` but KEEP_LAST 100, because a grid is large (22 x 22 nodes: 15 kB; 101 x 101:
@@ -68,6 +94,14 @@ discovered late or falls behind still gets every cycle of a run; a TRANSIENT_LOC
 serves the usual VOLATILE subscribers of these topics.
 """
 
+READINGS: Final[QoSProfile] = QoSProfile(  # type: ignore[no-untyped-call]
+    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE, liveliness=LivelinessPolicy.AUTOMATIC)
+"""The stamped intake's subscription to readings from any source: BEST_EFFORT and VOLATILE
+match every publisher (a driver's sensor-data QoS, a reliable or transient-local one alike),
+KEEP_LAST 100 absorbs a burst between two executor wakes. A reading that is lost is simply
+not injected: the estimate runs on the model there."""
+
 DIAGNOSTICS: Final[QoSProfile] = STREAM
 """``/diagnostics``: the :data:`STREAM` profile."""
 
@@ -75,11 +109,16 @@ DIAGNOSTICS: Final[QoSProfile] = STREAM
 def for_topic(name: str) -> QoSProfile | None:
     """The profile of a topic of the contract (the one its publisher offers), None for any
     other: :data:`CLOCK`, :data:`FIELDS` for the three fields, :data:`STREAM` for the L2
-    norms and diagnostics, :data:`LOCKSTEP` for each sensor's measurement, odom and cmd_vel."""
+    norms and diagnostics, :data:`LOCKSTEP` for each sensor's measurement and odom,
+    :data:`COMMANDS` for cmd_vel."""
     fixed = {Topics.CLOCK: CLOCK, Topics.PLANT_FIELD: FIELDS, Topics.OBSERVER_ESTIMATE: FIELDS,
-             Topics.OBSERVER_ERROR: FIELDS, Topics.OBSERVER_L2_ERROR: STREAM,
+             Topics.OBSERVER_ERROR: FIELDS, Topics.OBSERVER_VARIANCE: FIELDS,
+             Topics.OBSERVER_L2_ERROR: STREAM,
              Topics.DIAGNOSTICS: DIAGNOSTICS}
     name = Topics.contract_name(name) or name  # under any namespace
     if name in fixed:
         return fixed[name]
-    return LOCKSTEP if Topics.sensor_of(name) else None
+    per_sensor = Topics.sensor_of(name)
+    if per_sensor is None:
+        return None
+    return COMMANDS if per_sensor[1] == "cmd_vel" else LOCKSTEP

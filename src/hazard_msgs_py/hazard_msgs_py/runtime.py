@@ -4,7 +4,9 @@
 them into a frozen Scenario and node settings (:mod:`hazard_msgs_py.params`), then declares
 every parameter with its descriptor so ``ros2 param list/describe`` show the whole problem.
 :func:`run` is the ros2/demos main: init, build, spin, KeyboardInterrupt and
-ExternalShutdownException end it quietly, and the node is always destroyed. SIGTERM (what
+ExternalShutdownException end it quietly, and the node is always destroyed (after its last
+words, for a node that has some: the guidance's zero commands go out with the context still
+up, so rclpy's own signal handlers are not installed for it). SIGTERM (what
 ``hazard run`` escalates to, and what a child of ``hazard run`` gets when it dies) is a clean
 stop too: rclpy's handler shuts the context down, the spin ends with no further callback (so
 nothing new is published), exit code 0; should that stop hang, the process is ended
@@ -44,12 +46,14 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
+from rclpy.signals import SignalHandlerOptions
 from rclpy.utilities import ok, try_shutdown
 
 from hazard_core.errors import HazardCoreError, ScenarioError
 from hazard_core.scenario import Scenario
 from hazard_msgs_py import qos
 from hazard_msgs_py.exceptions import HazardMsgsError
+from hazard_msgs_py.lifecycle import ManagedNode
 from hazard_msgs_py.names import Topics, status_prefix
 from hazard_msgs_py.node_status import RejectionCounter
 from hazard_msgs_py.params import ParameterError, node_parameters, resolve, spec_for
@@ -112,6 +116,8 @@ def configure(node: Node, kind: str) -> tuple[Scenario, dict[str, Any]]:
     base = str(overrides.get("scenario", "paper"))
     for name, value in node_parameters(kind, scenario, settings, base).items():
         v = [float(x) for x in value] if isinstance(value, list) else value
+        if node.has_parameter(name):  # configured before (a lifecycle cleanup, configure)
+            continue
         try:
             node.declare_parameter(name, v, _descriptor(name, kind, v), ignore_override=True)
         except Exception as exc:  # rclpy raises several types for type/range problems
@@ -169,6 +175,11 @@ class RejectionReporter:
         if self._timer.is_canceled():  # type: ignore[no-untyped-call]
             self._publish()
             self._timer.reset()  # type: ignore[no-untyped-call]
+
+    def report_gaps(self, lines: Sequence[str]) -> None:
+        """Publish the node's inputs now in a gap (stamped intake) at once."""
+        self.counter.set_gaps(lines)
+        self._publish()
 
     def report_peers(self, lines: Sequence[str]) -> None:
         """Publish the node's current unexpected publishers (hazard_msgs_py.peers) at once."""
@@ -276,6 +287,35 @@ def _on_sigterm(signum: int, frame: object) -> None:
     is armed here, early, because the spin is where a node spends its time."""
     _interrupted.set()
     signal.setitimer(signal.ITIMER_REAL, TERM_GRACE_S)
+    if _own_signals[0]:  # no rclpy handler shuts the context down: end the spin ourselves
+        raise KeyboardInterrupt
+
+
+_own_signals = [False]
+"""Set by :func:`run` for a node with last words: rclpy's signal handlers are not installed
+(they shut the context down at once, in their own thread, so nothing more could be sent), and
+SIGINT and SIGTERM both end the spin with KeyboardInterrupt, the context still up."""
+
+WAKE_PERIOD_S = 0.05
+"""With rclpy's signal handlers off, a steady timer this often brings the executor back to
+Python, where a pending SIGINT/SIGTERM handler runs (a signal does not end rcl_wait)."""
+
+LAST_WORDS_S = 0.5
+"""At most this long (wall s) for a node's last words to be acknowledged by its readers."""
+
+
+def _say_last_words(node: Node) -> None:
+    """Call ``node.last_words()`` (the context is still up); a second stop signal or an error
+    there cuts it short without a traceback."""
+    words = getattr(node, "last_words", None)
+    if words is None:
+        return
+    try:
+        words()
+    except KeyboardInterrupt:
+        pass
+    except Exception as exc:
+        node.get_logger().error(f"last words failed: {exc}")  # type: ignore[no-untyped-call]
 
 
 @contextlib.contextmanager
@@ -288,8 +328,15 @@ def _sigint_deferred() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
-def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
-    """Jazzy main(): returns the process exit code (0, or 2 on a configuration error)."""
+def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None,
+        last_words: bool = False) -> int:
+    """Jazzy main(): returns the process exit code (0, or 2 on a configuration error).
+
+    ``last_words``: the node has a ``last_words()`` method that publishes what must go out
+    before it goes (the guidance's zero commands); on SIGINT, SIGTERM or a failure it is
+    called while the context is still up, then the node is destroyed. rclpy's own signal
+    handlers are then not installed (:data:`_own_signals`), and a steady timer
+    (:data:`WAKE_PERIOD_S`) lets a stop signal end the spin within that period."""
     argv = list(args) if args is not None else sys.argv
     for flag, path in itertools.pairwise(argv):
         if flag == "--params-file":  # rcl would print its own multi-line error first
@@ -299,13 +346,15 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
                       file=sys.stderr)
                 return EXIT_CONFIG
     _interrupted.clear()
+    _own_signals[0] = False  # until the spin's try: a stop before it returns 0 below
     parent = os.getppid()
     signal.signal(signal.SIGINT, _on_sigint)  # rclpy.init chains its own handler to this one
     signal.signal(signal.SIGTERM, _on_sigterm)  # ... and to this one
     failure: Exception | None = None
     with _stderr_captured() as rcl_output:  # rcl logs its own "[ERROR] ..." line first
         try:
-            rclpy.init(args=list(args) if args is not None else None)
+            rclpy.init(args=list(args) if args is not None else None,
+                       signal_handler_options=SignalHandlerOptions.NO if last_words else None)
         except Exception as exc:  # a bad -p rule or a malformed --params-file fails here
             failure = exc
         said = rcl_output()
@@ -319,6 +368,9 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
     node: Node | None = None
     code = 0
     try:
+        _own_signals[0] = last_words
+        if _interrupted.is_set():  # a SIGTERM just before: it did not raise
+            raise KeyboardInterrupt
         # A SIGINT inside Executor.__init__ leaves a half-built executor whose __del__ prints
         # a traceback; build it with SIGINT held back (delivered right after), before the
         # node logs that it has started.
@@ -326,9 +378,14 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
             executor = SingleThreadedExecutor()
         try:
             node = factory()
+            if isinstance(node, ManagedNode):
+                node.start()  # autostart: configure (exit 2 on a bad parameter), activate
         except ParameterException as exc:  # rclpy's own checks (use_sim_time:=5, ...)
             raise ConfigError(_first_line(exc)) from None
         executor.add_node(node)
+        if last_words:
+            node.create_timer(WAKE_PERIOD_S, lambda: None,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         executor.spin()
     except (ConfigError, ScenarioError) as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
@@ -349,6 +406,8 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
         # '0'"): either way a clean stop, not a failure.
     finally:
         if node is not None:
+            if last_words and ok():
+                _say_last_words(node)
             node.destroy_node()  # type: ignore[no-untyped-call]
         try_shutdown()
     if _interrupted.is_set() and os.getppid() != parent:
