@@ -53,7 +53,7 @@ def ep(node: str, gid: str = GID_A, ns: str = "/") -> Endpoint:
 
 def test_the_graph_table_names_one_publisher_per_topic_and_three_on_diagnostics() -> None:
     table = peers.graph_publishers(["s1", "s2"])
-    assert set(table) == set(Topics.graph(["s1", "s2"]))
+    assert set(table) == set(Topics.graph(["s1", "s2"], variance=True))
     assert table[Topics.cmd_vel("s2")] == ("guidance",)
     assert table[Topics.measurement("s1")] == ("plant",)
     assert table[Topics.OBSERVER_ERROR] == ("observer",)
@@ -71,7 +71,7 @@ def test_each_node_checks_exactly_its_inputs() -> None:
                                                   "/plant/field"}
     assert topics("guidance") == {"/s1/measurement", "/s2/measurement", "/observer/error",
                                   "/clock"}
-    assert topics("monitor") == set(Topics.graph(["s1", "s2"]))
+    assert topics("monitor") == set(Topics.graph(["s1", "s2"], variance=True))
     assert all(r.stand_in == "player" for r in peers.inputs("observer", ["s1"]))
     assert all(r.stand_in is None for r in peers.inputs("monitor", ["s1"]))
     with pytest.raises(ValueError, match="unknown node 'recorder'"):

@@ -17,5 +17,8 @@ setup(
     maintainer_email="dev@hazard-guidance.invalid",
     description="The Galerkin Luenberger estimator of hazard-guidance as a ROS 2 node",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["observer = hazard_observer.observer_node:main"]},
+    entry_points={"console_scripts": [
+        "observer = hazard_observer.observer_node:main",
+        "reading_adapter = hazard_observer.reading_adapter:main",
+    ]},
 )

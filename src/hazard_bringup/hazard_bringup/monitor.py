@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from functools import partial
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -120,7 +121,8 @@ def _same(a: float, b: float) -> bool:
 
 class RunMonitor(Node):
     def __init__(self, scenario: Scenario, sample_period: float = 0.1,
-                 namespace: str = "/", clock_topic: str = Topics.CLOCK) -> None:
+                 namespace: str = "/", clock_topic: str = Topics.CLOCK,
+                 external: bool = False) -> None:
         # An internal listener: no parameter services, no QoS-event handlers (less work per
         # executor wake, which competes with the three nodes for the cores). It lives in the
         # run's namespace and follows the run's clock (``clock_topic``: /clock remapped).
@@ -145,20 +147,20 @@ class RunMonitor(Node):
         self.audit = MassAudit(scenario)
         self._diag_seen: dict[int, tuple[Any, ...]] = {}
         self._l2_seen: dict[int, tuple[float, float, float]] = {}
-        rules = peers.resolved(peers.inputs(peers.MONITOR, self.names),
+        rules = peers.resolved(peers.inputs(peers.MONITOR, self.names, external=external),
                                lambda t: clock_topic if t == Topics.CLOCK
                                else self.resolve_topic_name(t))
         self.peers = peers.PeerCheck(rules, self.get_namespace())
-        ev = {"event_callbacks": quiet_sub()}
         self.create_subscription(DiagnosticArray, Topics.DIAGNOSTICS, self._on_diag,
-                                 qos.DIAGNOSTICS, **ev)
+                                 qos.DIAGNOSTICS, event_callbacks=quiet_sub())
         self.create_subscription(Vector3Stamped, Topics.relative(Topics.OBSERVER_L2_ERROR),
-                                 self._on_l2, qos.STREAM, **ev)
-        self.create_subscription(Clock, clock_topic, self._on_clock, qos.CLOCK, **ev)
+                                 self._on_l2, qos.STREAM, event_callbacks=quiet_sub())
+        self.create_subscription(Clock, clock_topic, self._on_clock, qos.CLOCK,
+                                 event_callbacks=quiet_sub())
         for n in self.names:
             self.create_subscription(PointCloud2, Topics.relative(Topics.measurement(n)),
-                                     lambda msg, n=n: self._on_measurement(n, msg),
-                                     qos.LOCKSTEP, **ev)
+                                     partial(self._on_measurement, n), qos.LOCKSTEP,
+                                     event_callbacks=quiet_sub())
         self.check_peers()
         self.create_timer(peers.POLL_S, self.check_peers,
                           clock=WallClock(clock_type=ClockType.STEADY_TIME))

@@ -26,6 +26,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from hazard_core.arraytypes import FloatArray, IntArray
+from hazard_core.errors import HazardCoreError
 from hazard_core.galerkin import TensorMesh
 
 
@@ -91,6 +92,10 @@ class _BasisCovariance:
     def _matvec(self, v: FloatArray) -> FloatArray:
         raise NotImplementedError
 
+    def _pairs(self, a: IntArray, b: IntArray) -> FloatArray:
+        """The entries P[a[i], b[i]] (dofs), shape (len(a),)."""
+        raise NotImplementedError
+
     def variance_field(self) -> FloatArray:
         return self.mesh.to_full(self._diag())
 
@@ -150,6 +155,10 @@ class DenseCovariance(_BasisCovariance):
         out: FloatArray = self.P @ v
         return out
 
+    def _pairs(self, a: IntArray, b: IntArray) -> FloatArray:
+        out: FloatArray = self.P[a, b]
+        return out
+
     def trace_mp(self) -> float:
         return float(self._M.multiply(self.P).sum())
 
@@ -177,6 +186,10 @@ class LowRankCovariance(_BasisCovariance):
         out: FloatArray = self.Pi @ v + self.W @ (self.C @ (self.W.T @ v))
         return out
 
+    def _pairs(self, a: IntArray, b: IntArray) -> FloatArray:
+        out: FloatArray = self.Pi[a, b] + np.einsum("ij,ij->i", self.W[a] @ self.C, self.W[b])
+        return out
+
     def trace_mp(self) -> float:
         MW = self._M @ self.W
         return float(self._M.multiply(self.Pi).sum() + np.sum((self.C @ self.W.T) * MW.T))
@@ -185,3 +198,91 @@ class LowRankCovariance(_BasisCovariance):
         """P as a dense (n, n) array (for tests and diagnostics)."""
         out: FloatArray = self.Pi + self.W @ self.C @ self.W.T
         return out
+
+
+LOCAL_CHANNELS = ("variance", "cov_x", "cov_y", "cov_xy", "cov_yx")
+"""The entries of P that :func:`local_covariance` gives at node (i, j): its variance, its
+covariance with the node to the right (i+1, j), above (i, j+1) and diagonally (i+1, j+1), and
+the covariance of (i+1, j) with (i, j+1). They are every entry of P the bilinear element with
+lower-left node (i, j) couples, so sigma^2(x) = phi^T P phi is exact from them."""
+
+
+def local_covariance(view: CovarianceView) -> FloatArray:
+    """The :data:`LOCAL_CHANNELS` of P on the full node grid, shape (5, nx+1, ny+1) (u^2);
+    0 where a node is Dirichlet or off the grid. O(n r) for the reduced form.
+
+    Raises:
+        TypeError: ``view`` is not one of this module's estimator covariances.
+    """
+    if not isinstance(view, _BasisCovariance):
+        raise TypeError(f"local_covariance needs a dense or low-rank covariance, got "
+                        f"{type(view).__name__}")
+    mesh = view.mesh
+    nx1, ny1 = mesh.nx + 1, mesh.ny + 1
+    dof = mesh.node_to_dof.reshape(nx1, ny1)
+    out = np.zeros((5, nx1, ny1))
+    i, j = np.meshgrid(np.arange(nx1), np.arange(ny1), indexing="ij")
+    pairs = (((0, 0), (0, 0)), ((0, 0), (1, 0)), ((0, 0), (0, 1)), ((0, 0), (1, 1)),
+             ((1, 0), (0, 1)))
+    for ch, ((ai, aj), (bi, bj)) in enumerate(pairs):
+        ok = (i + max(ai, bi) < nx1) & (j + max(aj, bj) < ny1)
+        a = np.where(ok, dof[np.minimum(i + ai, nx1 - 1), np.minimum(j + aj, ny1 - 1)], -1)
+        b = np.where(ok, dof[np.minimum(i + bi, nx1 - 1), np.minimum(j + bj, ny1 - 1)], -1)
+        keep = (a >= 0) & (b >= 0)
+        out[ch][keep] = view._pairs(a[keep], b[keep])
+    return out
+
+
+class ElementCovariance:
+    """:class:`CovarianceView` of the variance alone, from the :func:`local_covariance`
+    channels (what the observer node publishes on ``observer/variance``): sigma^2 and its
+    gradient are exact; the gain measures need whole columns of P and are not available."""
+
+    def __init__(self, mesh: TensorMesh, local: FloatArray) -> None:
+        if local.shape != (5, mesh.nx + 1, mesh.ny + 1):
+            raise ValueError(f"local covariance of shape {local.shape}, expected "
+                             f"(5, {mesh.nx + 1}, {mesh.ny + 1})")
+        self.mesh = mesh
+        self.local = local
+
+    def _block(self, x: float, y: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        ex, ey, s, r = self.mesh.locate(x, y)
+        v, cx, cy, cxy, cyx = (self.local[c] for c in range(5))
+        # corners in basis_at's order: (ex,ey) (ex+1,ey) (ex,ey+1) (ex+1,ey+1)
+        p00, p10, p01, p11 = v[ex, ey], v[ex + 1, ey], v[ex, ey + 1], v[ex + 1, ey + 1]
+        a, b = cx[ex, ey], cy[ex, ey]            # 00-10, 00-01
+        c, d = cxy[ex, ey], cyx[ex, ey]          # 00-11, 10-01
+        e, f = cy[ex + 1, ey], cx[ex, ey + 1]    # 10-11, 01-11
+        B = np.array([[p00, a, b, c], [a, p10, d, e], [b, d, p01, f], [c, e, f, p11]])
+        phi = np.array([(1 - s) * (1 - r), s * (1 - r), (1 - s) * r, s * r])
+        hx, hy = self.mesh.hx, self.mesh.hy
+        grad = np.array([[-(1 - r) / hx, -(1 - s) / hy], [(1 - r) / hx, -s / hy],
+                         [-r / hx, (1 - s) / hy], [r / hx, s / hy]])
+        return B, phi, grad
+
+    def variance_field(self) -> FloatArray:
+        out: FloatArray = self.local[0].copy()
+        return out
+
+    def variance_at(self, x: float, y: float) -> float:
+        B, phi, _ = self._block(x, y)
+        return float(phi @ B @ phi)
+
+    def variance_gradient_at(self, x: float, y: float) -> FloatArray:
+        B, phi, grad = self._block(x, y)
+        out: FloatArray = 2.0 * grad.T @ (B @ phi)
+        return out
+
+    def _unavailable(self) -> HazardCoreError:
+        return HazardCoreError("the gain measures need whole columns of the covariance, which "
+                               "observer/variance does not carry: use information 'variance' "
+                               "in the node graph (gain and weighted run in-process)")
+
+    def gain_at(self, x: float, y: float, noise_var: float) -> float:
+        raise self._unavailable()
+
+    def gain_gradient_at(self, x: float, y: float, noise_var: float) -> FloatArray:
+        raise self._unavailable()
+
+    def trace_mp(self) -> float:
+        raise self._unavailable()

@@ -40,6 +40,7 @@ from hazard_msgs_py.names import Frames, Modes, validate_sensor_name
 __all__ = [
     "DIAGNOSTIC_PREFIX",
     "NS_PER_S",
+    "VARIANCE_FIELDS",
     "CodecError",
     "Command",
     "FieldData",
@@ -56,6 +57,7 @@ __all__ = [
     "decode_l2",
     "decode_measurement",
     "decode_odom",
+    "decode_variance",
     "encode_clock",
     "encode_cmd_vel",
     "encode_diagnostics",
@@ -63,6 +65,7 @@ __all__ = [
     "encode_l2",
     "encode_measurement",
     "encode_odom",
+    "encode_variance",
     "ns_from_seconds",
     "ns_from_stamp",
     "seconds_from_ns",
@@ -170,27 +173,28 @@ def _real(value: float, what: str) -> float:
 
 _CLOUD_FIELDS: Final = ("x", "y", "z", "value")
 _FLOAT64: Final[int] = int(PointField.FLOAT64)  # 8
-_POINT_STEP: Final = 8 * len(_CLOUD_FIELDS)  # 32 bytes: x, y, z, value as little-endian f8
 
 
-def _point_fields() -> list[PointField]:
+def _point_fields(names: Sequence[str] = _CLOUD_FIELDS) -> list[PointField]:
     return [
         PointField(name=name, offset=8 * i, datatype=_FLOAT64, count=1)
-        for i, name in enumerate(_CLOUD_FIELDS)
+        for i, name in enumerate(names)
     ]
 
 
-def _cloud(points: FloatArray, stamp_ns: int, frame_id: str, is_dense: bool) -> PointCloud2:
-    """Build an organized cloud from ``points`` (height, width, 4) little-endian float64."""
+def _cloud(points: FloatArray, stamp_ns: int, frame_id: str, is_dense: bool,
+           names: Sequence[str] = _CLOUD_FIELDS) -> PointCloud2:
+    """Build an organized cloud from ``points`` (height, width, len(names)) little-endian
+    float64."""
     height, width, _ = points.shape
     msg = PointCloud2()
     msg.header = _header(stamp_ns, frame_id)
     msg.height = height
     msg.width = width
-    msg.fields = _point_fields()
+    msg.fields = _point_fields(names)
     msg.is_bigendian = False
-    msg.point_step = _POINT_STEP
-    msg.row_step = _POINT_STEP * width
+    msg.point_step = 8 * len(names)
+    msg.row_step = 8 * len(names) * width
     # Assigning an array.array('B') filled by frombytes() is the only form that is fast with and
     # without ROS_PYTHON_CHECK_FIELDS=1. Measured for 101x101 points (326,432 bytes), rclpy 7.1.6:
     # bytes 14 us (checks off) but 26 ms (checks on: per-element validation); array.array 15 us /
@@ -203,7 +207,7 @@ def _cloud(points: FloatArray, stamp_ns: int, frame_id: str, is_dense: bool) -> 
     return msg
 
 
-def _points(msg: PointCloud2) -> npt.NDArray[np.void]:
+def _points(msg: PointCloud2, names: Sequence[str] = _CLOUD_FIELDS) -> npt.NDArray[np.void]:
     """Validate the layout of ``msg`` and return a zero-copy structured view (height, width).
 
     The view has fields x, y, z, value (float64, in the message's byte order) and aliases
@@ -215,7 +219,7 @@ def _points(msg: PointCloud2) -> npt.NDArray[np.void]:
     offsets: dict[str, int] = {}
     for field in msg.fields:
         name = str(field.name)
-        if name not in _CLOUD_FIELDS:
+        if name not in names:
             continue
         if name in offsets:
             raise CodecError(f"PointCloud2 field {name!r} is declared twice")
@@ -227,11 +231,11 @@ def _points(msg: PointCloud2) -> npt.NDArray[np.void]:
         if int(field.count) != 1:
             raise CodecError(f"PointCloud2 field {name!r} has count {int(field.count)}, expected 1")
         offsets[name] = int(field.offset)
-    missing = [name for name in _CLOUD_FIELDS if name not in offsets]
+    missing = [name for name in names if name not in offsets]
     if missing:
         raise CodecError(
             f"PointCloud2 lacks field(s) {', '.join(map(repr, missing))}; "
-            "expected x, y, z, value as FLOAT64"
+            f"expected {', '.join(names)} as FLOAT64"
         )
     point_step, row_step = int(msg.point_step), int(msg.row_step)
     for name, offset in offsets.items():
@@ -387,6 +391,53 @@ def decode_field(msg: PointCloud2, shape: tuple[int, int] | None = None) -> Fiel
         y_nodes=y_nodes,
         values=values,
     )
+
+
+VARIANCE_FIELDS: Final = ("cov_x", "cov_y", "cov_xy", "cov_yx")
+"""The extra fields of ``observer/variance`` after ``value`` (the variance): the covariances
+of each node with its neighbours (hazard_core.covariance.LOCAL_CHANNELS)."""
+
+
+def encode_variance(x_nodes: npt.ArrayLike, y_nodes: npt.ArrayLike, local: npt.ArrayLike,
+                    stamp_ns: int, frame_id: str = Frames.MAP) -> PointCloud2:
+    """Encode the estimate's local covariance (5, nx, ny) (u^2; channel 0 the variance) as
+    an organized PointCloud2: the :func:`encode_field` layout with ``value`` = the variance
+    (any field viewer shows it), then FLOAT64 fields :data:`VARIANCE_FIELDS`.
+
+    Raises:
+        CodecError: as :func:`encode_field`, or ``local`` not of shape (5, nx, ny).
+    """
+    x = _grid_axis(x_nodes, "x_nodes")
+    y = _grid_axis(y_nodes, "y_nodes")
+    c = np.asarray(local, dtype=np.float64)
+    if c.shape != (5, x.size, y.size):
+        raise CodecError(f"local covariance has shape {c.shape}, expected (5, {x.size}, "
+                         f"{y.size})")
+    names = (*_CLOUD_FIELDS, *VARIANCE_FIELDS)
+    points = np.empty((y.size, x.size, len(names)), dtype="<f8")
+    points[:, :, 0] = x[np.newaxis, :]
+    points[:, :, 1] = y[:, np.newaxis]
+    points[:, :, 2] = 0.0
+    for ch in range(5):
+        points[:, :, 3 + ch] = c[ch].T
+    return _cloud(points, stamp_ns, frame_id, bool(np.isfinite(c).all()), names)
+
+
+def decode_variance(msg: PointCloud2, shape: tuple[int, int] | None = None
+                    ) -> tuple[FieldData, FloatArray]:
+    """Decode :func:`encode_variance`: the variance as a :class:`FieldData` (checked like
+    :func:`decode_field`) and the local covariance (5, nx, ny), bit for bit.
+
+    Raises:
+        CodecError: as :func:`decode_field`, or a field of :data:`VARIANCE_FIELDS` missing.
+    """
+    field = decode_field(msg, shape)
+    pts = _points(msg, VARIANCE_FIELDS)
+    local = np.empty((5, *field.values.shape))
+    local[0] = field.values
+    for ch, name in enumerate(VARIANCE_FIELDS, start=1):
+        local[ch] = pts[name].T
+    return field, local
 
 
 # ---------------------------------------------------------------------------------------------

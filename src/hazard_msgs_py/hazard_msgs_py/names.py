@@ -95,6 +95,11 @@ class Topics:
     """Estimated field u_hat(t_k) (``sensor_msgs/msg/PointCloud2``, organized)."""
     OBSERVER_ERROR: Final = "/observer/error"
     """Estimation error e = u - u_hat at t_k (``sensor_msgs/msg/PointCloud2``, organized)."""
+    OBSERVER_VARIANCE: Final = "/observer/variance"
+    """The estimate's error variance sigma^2 at t_k and the covariances of each node with its
+    neighbours (``sensor_msgs/msg/PointCloud2``, organized: ``value`` = variance, then
+    ``cov_x``, ``cov_y``, ``cov_xy``, ``cov_yx``); published when the estimator tracks a
+    covariance (a Kalman filter, or a truth-free guidance measure)."""
     OBSERVER_L2_ERROR: Final = "/observer/l2_error"
     """L2 norms at t_k (``geometry_msgs/msg/Vector3Stamped``): x = ||u - u_hat||,
     y = ||u_hat||, z = ||u||, all L2(Omega) norms."""
@@ -166,10 +171,13 @@ class Topics:
         return _SENSOR_TYPES[per_sensor[1]] if per_sensor else None
 
     @staticmethod
-    def graph(sensors: Sequence[str]) -> dict[str, str]:
+    def graph(sensors: Sequence[str], variance: bool = False) -> dict[str, str]:
         """Every topic of the graph with these sensors -> its type (``pkg/msg/Type``): what a
-        recorder of a whole run subscribes to."""
+        recorder of a whole run subscribes to (``observer/variance`` with ``variance``, when
+        the estimator tracks a covariance)."""
         out = dict(_FIXED_TYPES)
+        if not variance:
+            del out[Topics.OBSERVER_VARIANCE]
         for s in sensors:
             for kind in (Topics.measurement(s), Topics.odom(s), Topics.cmd_vel(s)):
                 out[kind] = _SENSOR_TYPES[kind.rsplit("/", 1)[1]]
@@ -205,6 +213,7 @@ class Modes:
 _FIXED_TYPES: Final = {
     Topics.CLOCK: MsgTypes.CLOCK, Topics.PLANT_FIELD: MsgTypes.FIELD,
     Topics.OBSERVER_ESTIMATE: MsgTypes.FIELD, Topics.OBSERVER_ERROR: MsgTypes.FIELD,
+    Topics.OBSERVER_VARIANCE: MsgTypes.FIELD,
     Topics.OBSERVER_L2_ERROR: MsgTypes.L2_ERROR, Topics.DIAGNOSTICS: MsgTypes.DIAGNOSTICS,
 }
 _SENSOR_TYPES: Final = {"measurement": MsgTypes.MEASUREMENT, "odom": MsgTypes.ODOM,

@@ -32,6 +32,7 @@ NODE_NAMES: Final = ("plant", "observer", "guidance")
 KEY_PREFIX: Final = "rejected_"
 TOTAL_KEY: Final = KEY_PREFIX + "total"
 PEERS_KEY: Final = "unexpected_publishers"
+GAPS_KEY: Final = "reading_gaps"
 
 
 class RejectionCounter:
@@ -50,6 +51,8 @@ class RejectionCounter:
         """True after a rejection until :meth:`status` is encoded again."""
         self.peers: tuple[str, ...] = ()
         """The node's current unexpected publishers, one line each (peers.PeerProblem)."""
+        self.gaps: tuple[str, ...] = ()
+        """The node's inputs in a gap now (stamped intake), one line each."""
         self._last_warn: dict[tuple[str, str], float] = {}
         self._silent: dict[tuple[str, str], int] = {}
 
@@ -78,18 +81,24 @@ class RejectionCounter:
         self.peers = tuple(lines)
         self.changed = True
 
+    def set_gaps(self, lines: Sequence[str]) -> None:
+        """Replace the inputs currently in a gap (an empty list: none any more)."""
+        self.gaps = tuple(lines)
+        self.changed = True
+
     def status(self, stamp_ns: int) -> DiagnosticArray:
         """The counts as a DiagnosticArray stamped ``stamp_ns``; clears :attr:`changed`."""
         self.changed = False
-        return encode_node_status(self.node, self.counts, stamp_ns, self.peers)
+        return encode_node_status(self.node, self.counts, stamp_ns, self.peers, self.gaps)
 
 
 def encode_node_status(node: str, counts: Mapping[str, int], stamp_ns: int,
-                       peers: Sequence[str] = ()) -> DiagnosticArray:
+                       peers: Sequence[str] = (), gaps: Sequence[str] = ()) -> DiagnosticArray:
     """One DiagnosticStatus named ``node``: KeyValues ``rejected_<reason>`` (every reason of
     :attr:`Reasons.ALL`, 0 when absent from ``counts``) and ``rejected_total``; with
-    ``peers`` (unexpected publishers, one line each) level ERROR, ``unexpected_publishers``
-    and ``unexpected_publisher_<i>``."""
+    ``gaps`` (inputs without a reading for too long, one line each) at least WARN,
+    ``reading_gaps`` and ``reading_gap_<i>``; with ``peers`` (unexpected publishers, one
+    line each) level ERROR, ``unexpected_publishers`` and ``unexpected_publisher_<i>``."""
     full = {reason: int(counts.get(reason, 0)) for reason in Reasons.ALL}
     total = sum(full.values())
     status = DiagnosticStatus()
@@ -101,11 +110,18 @@ def encode_node_status(node: str, counts: Mapping[str, int], stamp_ns: int,
     else:
         parts = ", ".join(f"{reason} {n}" for reason, n in full.items() if n)
         status.message = f"rejected {total} input message(s): {parts}"
+    if gaps:
+        status.level = max(status.level, DiagnosticStatus.WARN)
+        status.message = f"{len(gaps)} input(s) in a gap: {gaps[0]}; {status.message}"
     if peers:
         status.level = DiagnosticStatus.ERROR
         status.message = f"{len(peers)} unexpected publisher(s): {peers[0]}; {status.message}"
     status.values = [KeyValue(key=KEY_PREFIX + reason, value=str(n)) for reason, n in full.items()]
     status.values.append(KeyValue(key=TOTAL_KEY, value=str(total)))
+    if gaps:
+        status.values.append(KeyValue(key=GAPS_KEY, value=str(len(gaps))))
+        status.values += [KeyValue(key=f"reading_gap_{i}", value=line)
+                          for i, line in enumerate(gaps)]
     if peers:
         status.values.append(KeyValue(key=PEERS_KEY, value=str(len(peers))))
         status.values += [KeyValue(key=f"unexpected_publisher_{i}", value=line)

@@ -1,31 +1,49 @@
 """The observer node: the Galerkin estimator fed by every sensor's measurement.
 
-For each stamp t_k it waits for every ``/<sensor>/measurement`` and the true ``/plant/field``
-(the simulation's ground truth, used only to form the error), brings the estimate to t_k
-(hazard_core.Observer) and publishes ``/observer/estimate``, ``/observer/error`` and
-``/observer/l2_error`` stamped t_k.
+Two intakes (setting ``intake``):
+
+* ``grid`` (default; the plant's graph, lockstep or realtime): for each stamp t_k it waits for
+  every ``<sensor>/measurement`` and the true ``plant/field`` (the simulation's ground truth,
+  used only to form the error), brings the estimate to t_k (hazard_core.Observer) and publishes
+  ``observer/estimate``, ``observer/error`` and ``observer/l2_error`` stamped t_k.
+* ``stamped`` (real sensors, no plant needed): readings come at any rate and stamp from any
+  source (the measurement message carries the pose at its stamp); the node steps on its own
+  clock, sim or wall, at dt, and closes step k ``max_latency`` after t_k, injecting each
+  reading in its step (:mod:`hazard_msgs_py.intake`). ``observer/error`` and
+  ``observer/l2_error`` go out only for a step whose true field came (a plant is running).
+  A sensor silent for ``reading_gap`` s is reported on /diagnostics.
+
+With a tracked covariance (a Kalman filter, or a sensor guided by a truth-free measure) it also
+publishes ``observer/variance``: the variance and the neighbour covariances from which the
+guidance computes sigma^2 and its gradient exactly (hazard_core.covariance.ElementCovariance).
+All topics are relative to the node's namespace.
 
 Every input is validated first (:mod:`hazard_msgs_py.validate`); a bad one is dropped, counted
-and reported (the node's status ``observer`` on ``/diagnostics``). A sensor whose processed
-reading was NaN is inoperative for good (the plant never revives it), so a later finite
-reading from it is rejected. Every input must come from the plant (or the bag player) alone
-(:mod:`hazard_msgs_py.peers`, checked every 0.5 s; with ``peer_check`` ``fail`` another
-publisher makes the node exit 1 naming it).
+and reported (the node's status ``observer`` on ``/diagnostics``). On the grid intake a sensor
+whose processed reading was NaN is inoperative for good (the plant never revives it), so a
+later finite reading from it is rejected. Every input must come from the plant (or the bag
+player) alone (:mod:`hazard_msgs_py.peers`, checked every 0.5 s; with ``peer_check`` ``fail``
+another publisher makes the node exit 1 naming it); the stamped intake takes readings from
+any publisher. A node missing inputs says which every 5 s.
 """
 
 from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
+from functools import partial
 
 import numpy as np
 from geometry_msgs.msg import Vector3Stamped
-from rclpy.node import Node
+from rclpy.clock import ROSClock
 from sensor_msgs.msg import PointCloud2
 
+from hazard_core.covariance import local_covariance
 from hazard_core.observer import Observer
 from hazard_msgs_py import codecs, peers, qos, validate
 from hazard_msgs_py.codecs import FieldData, Measurement
+from hazard_msgs_py.intake import StampedReadings, check_stamped_measurement
+from hazard_msgs_py.lifecycle import ManagedNode
 from hazard_msgs_py.names import Topics
 from hazard_msgs_py.runtime import (
     NodeFailedError,
@@ -44,45 +62,79 @@ FIELD = "/field"
 rel = Topics.relative  # every endpoint is relative to the node's namespace
 
 
-class ObserverNode(Node):
+class ObserverNode(ManagedNode):
     def __init__(self) -> None:
         super().__init__("observer")
+
+    def build(self) -> None:
+        """Configure (hazard_msgs_py.lifecycle): the scenario, the estimator, the endpoints."""
         scenario, settings = configure(self, "observer")
         self.scenario = scenario
         self.core = Observer(scenario)
         self.mesh = self.core.disc.mesh
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
+        self.stamped = str(settings["intake"]) == "stamped"
         self.sync: StampSync[Measurement | FieldData] = StampSync([*self.names, FIELD])
-        ev = {"event_callbacks": quiet_pub()}
         self.pub_est = self.create_publisher(PointCloud2, rel(Topics.OBSERVER_ESTIMATE),
-                                             qos.FIELDS, **ev)
+                                             qos.FIELDS, event_callbacks=quiet_pub())
         self.pub_err = self.create_publisher(PointCloud2, rel(Topics.OBSERVER_ERROR), qos.FIELDS,
-                                             **ev)
+                                             event_callbacks=quiet_pub())
         self.pub_l2 = self.create_publisher(Vector3Stamped, rel(Topics.OBSERVER_L2_ERROR),
-                                            qos.STREAM, **ev)
+                                            qos.STREAM, event_callbacks=quiet_pub())
+        self.pub_var = (self.create_publisher(PointCloud2, rel(Topics.OBSERVER_VARIANCE),
+                                              qos.FIELDS, event_callbacks=quiet_pub())
+                        if self.core.covariance() is not None or self.core.kind == "kalman"
+                        else None)
+        readings = qos.READINGS if self.stamped else qos.LOCKSTEP
+        on_reading = self._on_stamped if self.stamped else self._on_measurement
         for n in self.names:
             self.create_subscription(PointCloud2, rel(Topics.measurement(n)),
-                                     lambda msg, n=n: self._on_measurement(n, msg), qos.LOCKSTEP,
+                                     partial(on_reading, n), readings,
                                      event_callbacks=quiet_sub())
-        self.create_subscription(PointCloud2, rel(Topics.PLANT_FIELD), self._on_field,
+        self.create_subscription(PointCloud2, rel(Topics.PLANT_FIELD),
+                                 self._on_truth if self.stamped else self._on_field,
                                  qos.FIELDS, event_callbacks=quiet_sub())
         self.expected = validate.Expected.from_scenario(scenario, self.mesh.x_nodes,
                                                         self.mesh.y_nodes)
         self.dead: set[str] = set()
-        self.reporter = RejectionReporter(self, "observer", lambda: self.sync.last_done or 0)
+        self.reporter = RejectionReporter(self, "observer", self._progress_ns)
         self.intake = validate.SyncIntake(self.sync, self.dt_ns, lambda: sim_now_ns(self),
                                           self.reporter.reject,
                                           max_ahead=int(settings["max_steps_ahead"]))
         sim_time = bool(self.get_parameter("use_sim_time").value)
-        self.peers = peers.PeerWatch(self, peers.inputs("observer", self.names, sim_time),
-                                     str(settings["peer_check"]), self.reporter,
+        rules = peers.inputs("observer", self.names, sim_time)
+        if self.stamped:  # readings may come from any source; the truth only from a plant
+            rules = tuple(r for r in rules if Topics.sensor_of(r.topic) is None)
+        self.peers = peers.PeerWatch(self, rules, str(settings["peer_check"]), self.reporter,
                                      NodeFailedError)
-        self.waiting = WaitNotice(self, "observer", self.sync, {
-            **{n: self.resolve_topic_name(rel(Topics.measurement(n))) for n in self.names},
-            FIELD: self.resolve_topic_name(rel(Topics.PLANT_FIELD)) + " (the true field)"})
-        self.get_logger().info(f"observer: {self.core.disc.n} states, {len(self.names)} sensor(s)")
+        topics = {n: self.resolve_topic_name(rel(Topics.measurement(n))) for n in self.names}
+        if self.stamped:
+            self.readings = StampedReadings(
+                self.names, self.dt_ns, codecs.ns_from_seconds(settings["max_latency"]),
+                codecs.ns_from_seconds(settings["reading_hold"]),
+                codecs.ns_from_seconds(settings["future_tolerance"]),
+                codecs.ns_from_seconds(settings["reading_gap"]),
+                once=self.core.kind == "kalman")
+            self.truth: dict[int, FieldData] = {}
+            self.topics = topics
+            self.create_timer(scenario.time.dt, self._tick)  # on the node clock, sim or wall
+            self.create_timer(0.5, self._check_gaps)
+        else:
+            self.waiting = WaitNotice(self, "observer", self.sync, {
+                **topics,
+                FIELD: self.resolve_topic_name(rel(Topics.PLANT_FIELD)) + " (the true field)"})
+        self.get_logger().info(
+            f"observer: {self.core.disc.n} states, {len(self.names)} sensor(s), "
+            f"{self.core.kind}, intake {settings['intake']}"
+            + (", publishing its variance" if self.pub_var is not None else ""))
 
+    def _progress_ns(self) -> int:
+        if self.stamped:
+            return max(self.readings.closed_ns or 0, 0)
+        return self.sync.last_done or 0
+
+    # ------------------------------------------------------------------ grid intake
     def _on_measurement(self, name: str, msg: PointCloud2) -> None:
         operative = name not in self.dead
         got = self.intake.offer(Topics.measurement(name), name,
@@ -105,20 +157,84 @@ class ObserverNode(Node):
             assert isinstance(field, FieldData)
             positions = np.array([[m.x, m.y] for m in meas if isinstance(m, Measurement)])
             values = np.array([m.value for m in meas if isinstance(m, Measurement)])
-            try:
-                out = self.core.update(k, positions, values, field.values)
-            except ValueError as exc:  # validated inputs: should not happen
-                self.get_logger().error(f"observer: step {k} failed: {exc}")
-                continue
-            self.dead.update(n for n, m in zip(self.names, meas, strict=True)
-                             if isinstance(m, Measurement) and not m.has_reading)
-            self.pub_est.publish(codecs.encode_field(self.mesh.x_nodes, self.mesh.y_nodes,
-                                                     out.estimate, stamp))
-            assert out.error is not None
-            self.pub_err.publish(codecs.encode_field(self.mesh.x_nodes, self.mesh.y_nodes,
-                                                     out.error, stamp))
+            if self._step(k, stamp, positions, values, field):
+                self.dead.update(n for n, m in zip(self.names, meas, strict=True)
+                                 if isinstance(m, Measurement) and not m.has_reading)
+
+    def _step(self, k: int, stamp: int, positions: np.ndarray, values: np.ndarray,
+              truth: FieldData | None) -> bool:
+        """Bring the estimate to step k and publish it (with the error when ``truth``)."""
+        try:
+            out = self.core.update(k, positions, values,
+                                   truth.values if truth is not None else None)
+        except ValueError as exc:  # validated inputs: should not happen
+            self.get_logger().error(f"observer: step {k} failed: {exc}")
+            return False
+        x, y = self.mesh.x_nodes, self.mesh.y_nodes
+        self.pub_est.publish(codecs.encode_field(x, y, out.estimate, stamp))
+        if self.pub_var is not None and out.covariance is not None:
+            self.pub_var.publish(codecs.encode_variance(x, y, local_covariance(out.covariance),
+                                                        stamp))
+        if out.error is not None:
+            self.pub_err.publish(codecs.encode_field(x, y, out.error, stamp))
             self.pub_l2.publish(codecs.encode_l2(stamp, out.l2_error, out.estimate_norm,
                                                  out.truth_norm))
+        return True
+
+    # ------------------------------------------------------------------ stamped intake
+    def _now_ns(self) -> int:
+        now: int = self.get_clock().now().nanoseconds
+        return now
+
+    def _on_stamped(self, name: str, msg: PointCloud2) -> None:
+        topic = self.topics[name]
+        got = (self.intake.flood.admit(topic)
+               or check_stamped_measurement(msg, self.expected, name))
+        problem = (self.readings.offer(name, got, self._now_ns())
+                   if isinstance(got, Measurement) else got)
+        if problem is not None:
+            self.reporter.reject(topic, problem)
+
+    def _on_truth(self, msg: PointCloud2) -> None:
+        """The plant's true field, kept by stamp for the step it belongs to (optional)."""
+        got = validate.check_field(msg, self.expected, validate.Window(0, 2**62), "field")
+        if isinstance(got, validate.Rejection):
+            self.reporter.reject(Topics.PLANT_FIELD, got)
+            return
+        closed = self.readings.closed_ns
+        if closed is None or got.stamp_ns > closed:
+            self.truth[got.stamp_ns] = got
+            while len(self.truth) > 1000:
+                del self.truth[min(self.truth)]
+
+    def _tick(self) -> None:
+        now = self._now_ns()
+        clock = self.get_clock()
+        sim = isinstance(clock, ROSClock) and clock.ros_time_is_active
+        if sim and now == 0 and self.readings.origin_ns is None:
+            return  # on sim time, before the first /clock
+        self.readings.start(now, sim)
+        for step in self.readings.due(now):
+            truth = self.truth.pop(step.stamp_ns, None)
+            for old in [t for t in self.truth if t < step.stamp_ns]:
+                del self.truth[old]
+            self._step(step.k, step.stamp_ns, step.positions, step.values, truth)
+
+    def _check_gaps(self) -> None:
+        if self.readings.origin_ns is None:
+            return
+        entered, left = self.readings.gaps(self._now_ns())
+        for name in entered:
+            self.get_logger().warning(
+                f"observer: no reading on {self.topics[name]} for more than "
+                f"{self.readings.gap_ns / 1e9:g} s (a gap: the estimate runs on the model "
+                "there)")
+        for name in left:
+            self.get_logger().info(f"observer: readings on {self.topics[name]} again")
+        if entered or left:
+            self.reporter.report_gaps([f"{self.topics[n]}: no reading for > "
+                                       f"{self.readings.gap_ns / 1e9:g} s"
+                                       for n in sorted(self.readings.in_gap)])
 
 
 def main(args: Sequence[str] | None = None) -> None:
