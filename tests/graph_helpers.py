@@ -20,6 +20,7 @@ import os
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -33,6 +34,8 @@ TIMEOUT = 60.0
 
 NODES = {"plant": ("hazard_plant", "plant"), "observer": ("hazard_observer", "observer"),
          "guidance": ("hazard_guidance", "guidance")}
+OTHER_EXECUTABLES = {"reading_adapter": ("hazard_observer", "reading_adapter")}
+"""Executables that are not one of the graph's three nodes."""
 START_LINES = {"plant": "plant: scenario", "observer": "observer:", "guidance": "guidance:"}
 """Text each node logs once it is configured and about to spin."""
 
@@ -87,7 +90,7 @@ def node_executable(node: str) -> Path:
     """``install/<pkg>/lib/<pkg>/<exe>`` of ``plant``, ``observer`` or ``guidance``."""
     from hazard_bringup.graph import find_executable
 
-    pkg, exe = NODES[node]
+    pkg, exe = {**NODES, **OTHER_EXECUTABLES}[node]
     return find_executable(pkg, exe)
 
 
@@ -216,6 +219,13 @@ class Launcher:
         own = {"plant": plant, "observer": observer, "guidance": guidance}
         return {n: self.node(n, domain, [*common, *own[n]]) for n in NODES}
 
+    def vehicle(self, domain: int, namespace: str, params: Sequence[str] = (),
+                block_hazard: bool = False, name: str = "vehicle") -> NodeProcess:
+        """Start the test-only foreign vehicle (tests/foreign_vehicle.py) in ``namespace``;
+        ``block_hazard``: with every ``hazard*`` import refused (it must need none)."""
+        return self.start(name, foreign_vehicle_command(namespace, params, block_hazard),
+                          ros_env(domain))
+
     def close(self) -> None:
         for proc in self.procs:
             proc.stop()
@@ -235,6 +245,32 @@ def p(name: str, value: Any) -> list[str]:
     else:
         text = str(value)
     return ["-p", f"{name}:={text}"]
+
+
+FOREIGN_VEHICLE = Path(__file__).resolve().with_name("foreign_vehicle.py")
+"""The test-only vehicle stack that knows only standard messages (issue 10, point 8)."""
+HAZARD_BLOCKED = """\
+import importlib.abc, runpy, sys
+class _NoHazard(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.startswith("hazard"):
+            raise ImportError(f"import of {{name}} blocked: the foreign vehicle must not need it")
+        return None
+sys.meta_path.insert(0, _NoHazard())
+sys.argv[0] = {path!r}
+runpy.run_path({path!r}, run_name="__main__")
+"""
+
+
+def foreign_vehicle_command(namespace: str, params: Sequence[str] = (),
+                            block_hazard: bool = False) -> list[str]:
+    """The command line of the foreign vehicle in ``namespace`` with ``params`` (``p(...)``
+    lists); ``block_hazard`` runs it with every ``hazard*`` import raising ImportError."""
+    ros_args = ["--ros-args", "-r", f"__ns:={namespace}", *params]
+    if block_hazard:
+        return [sys.executable, "-c", HAZARD_BLOCKED.format(path=str(FOREIGN_VEHICLE)),
+                *ros_args]
+    return [sys.executable, str(FOREIGN_VEHICLE), *ros_args]
 
 
 def find_processes(cmd_part: str, domain: int) -> list[int]:
