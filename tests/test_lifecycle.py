@@ -156,3 +156,45 @@ def test_a_bad_parameter_fails_configure_with_one_line_and_the_node_stays(
     assert _state(probe, "observer", [proc]) == "unconfigured"
     errors = [ln for ln in proc.output().splitlines() if "error:" in ln]
     assert len(errors) == 1 and "'intake'" in errors[0] and "grid" in errors[0], errors
+
+
+@pytest.mark.ros
+def test_deactivating_the_guidance_sends_every_vehicle_a_zero(domain_id: int, launcher: Any,
+                                                              probe: Any) -> None:
+    from geometry_msgs.msg import TwistStamped
+    from lifecycle_msgs.msg import Transition
+
+    from graph_helpers import p
+    from hazard_msgs_py import qos
+    from hazard_msgs_py.names import Topics
+
+    proc = launcher.node("guidance", domain_id, [*p("scenario", "paper"),
+                                                 *p("min_command_subscribers", 0)])
+    cmd = probe.record(Topics.cmd_vel("sensor_0"), TwistStamped, qos.COMMANDS)
+    probe.spin_until(lambda: cmd.subscription.get_publisher_count() > 0, 60,
+                     "the guidance's cmd_vel", [proc])
+    assert _state(probe, "guidance", [proc]) == "active"  # autostart
+    assert _change(probe, "guidance", Transition.TRANSITION_DEACTIVATE, [proc])
+    probe.spin_until(lambda: len(cmd.messages) >= 1, 30, "the zero command", [proc])
+    zero = cmd.messages[-1].twist
+    assert (zero.linear.x, zero.linear.y, zero.angular.z) == (0.0, 0.0, 0.0)
+    assert _state(probe, "guidance", [proc]) == "inactive"
+
+
+@pytest.mark.ros
+def test_hazard_run_drives_the_transitions(tmp_path: Any, domain_id: int,
+                                          launcher: Any) -> None:
+    import json
+
+    from graph_helpers import hazard_executable, ros_env
+
+    proc = launcher.start("hazard", [hazard_executable(), "run", "paper", "--policy", "binary",
+                                     "--duration", "0.5", "--json", "--domain-id",
+                                     str(domain_id), "--log-dir", str(tmp_path)],
+                          ros_env(domain_id))
+    assert proc.wait(120) == 0, proc.stderr()[-3000:]
+    run = json.loads(proc.stdout())["runs"]["binary"]
+    assert run["mass"]["m"], run  # the run went through
+    for node in ("plant", "observer", "guidance"):  # each waited for hazard run to configure
+        log = (tmp_path / "binary" / f"{node}.log").read_text()
+        assert "unconfigured; waiting for a lifecycle manager" in log, log[-1500:]

@@ -44,6 +44,7 @@ import yaml
 
 from hazard_bringup import isolation
 from hazard_bringup.graph import NODES, RECORDER, GraphError, NodeGraph, describe_exit
+from hazard_bringup.transitions import TransitionError, bring_up
 from hazard_core import footprint
 from hazard_core.errors import HazardCoreError
 from hazard_core.scenario import Scenario, load_scenario, scenario_from_dict
@@ -162,7 +163,8 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     common = [*remaps, "-p", f"scenario:={path}"]
     bag = record_path(args, policy)
     clock_listeners = 3 + (bag is not None)  # observer, guidance, monitor (+ recorder)
-    strict = [*common, "-p", "peer_check:=fail"]  # a foreign publisher fails the run
+    # a foreign publisher fails the run; the nodes wait unconfigured for our transitions
+    strict = [*common, "-p", "peer_check:=fail", "-p", "autostart:=false"]
     if args.max_memory is not None:  # the nodes check their own share against it
         strict += ["-p", f"max_memory:={memory_budget(args.max_memory)}"]
     # lockstep needs 2 steps of look-ahead (validate.LOCKSTEP_STEPS_AHEAD), realtime the default
@@ -201,6 +203,13 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     try:
         with _stops_deferred():
             graph.start()
+        try:  # hazard run is the lifecycle manager: configure all, then activate
+            bring_up(monitor, lambda: executor.spin_once(timeout_sec=0.02),
+                     [n for n, _, _ in NODES], lambda: _exited(graph, policy))
+        except TransitionError as exc:
+            said = [line.split(": error: ", 1)[1] for n, _, _ in NODES
+                    for line in graph.tail(n, 20).splitlines() if ": error: " in line]
+            raise RunFailedError(f"{exc}" + (f": {said[0]}" if said else "")) from None
         while not monitor.done:
             # spin_once, not spin_until_future_complete on a never-done Future: rclpy 7.1.6
             # adds a wake callback to that Future on every call (0.6 kB a step, for good)
@@ -244,7 +253,7 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
             codes = graph.stop()
             executor.remove_node(monitor)
             executor.shutdown()
-            monitor.destroy_node()  # type: ignore[no-untyped-call]
+            monitor.destroy_node()
     bad = {n: c for n, c in codes.items() if c not in (0, -2, 130)}
     if bad:
         name, code = next(iter(bad.items()))
@@ -266,6 +275,18 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
         "missed_steps": len(missing),
     }
     return monitor.record(), timing
+
+
+def _exited(graph: NodeGraph, policy: str) -> str | None:
+    """Why the bring-up cannot go on: a node that has exited (its own error line), or None."""
+    dead = graph.failed()
+    if dead is None:
+        return None
+    said = [line for line in graph.tail(dead.name).splitlines()
+            if line.startswith(f"{dead.name}: error: ")]
+    return (f"node '{dead.name}' exited while the {policy} run was brought up "
+            f"({describe_exit(dead.popen.returncode)}; log {dead.log})"
+            + (f": {said[-1]}" if said else ""))
 
 
 def isolate(args: argparse.Namespace, workdir: Path) -> tuple[int, str | None]:

@@ -46,6 +46,7 @@ import sys
 import time
 from collections import deque
 from collections.abc import Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -53,17 +54,19 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
-from rclpy.clock import Clock
+from rclpy.clock import Clock, ROSClock
 from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
-from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
+from hazard_core.covariance import ElementCovariance
 from hazard_core.guidance import Guidance
 from hazard_core.policy import Mode
 from hazard_core.scenario import Scenario
 from hazard_msgs_py import codecs, commands, peers, qos, validate
-from hazard_msgs_py.codecs import FieldData, Measurement, SensorHealth
+from hazard_msgs_py.codecs import CodecError, FieldData, Measurement, SensorHealth
+from hazard_msgs_py.intake import LatestReadings, check_stamped_measurement
+from hazard_msgs_py.lifecycle import ManagedNode
 from hazard_msgs_py.names import Frames, Topics, status_prefix
 from hazard_msgs_py.runtime import (
     LAST_WORDS_S,
@@ -80,6 +83,8 @@ from hazard_msgs_py.runtime import (
 from hazard_msgs_py.sync import StampSync
 
 ERROR = "/error"
+ESTIMATE = "/estimate"
+VARIANCE = "/variance"
 SAFETY_PERIOD_S = 0.05
 """Steady period (s) of the input-age check and of the release of held commands."""
 HOLD_LOG_S = 5.0
@@ -120,25 +125,32 @@ class StateFile:
         os.replace(self._tmp, self.path)
 
 
-class GuidanceNode(Node):
+class GuidanceNode(ManagedNode):
     def __init__(self) -> None:
         super().__init__("guidance")
+
+    def on_deactivating(self) -> None:
+        """Deactivate (or shut down) while active: every vehicle gets its zero first."""
+        self.last_words()
+
+    def build(self) -> None:
+        """Configure (hazard_msgs_py.lifecycle): the scenario, the guidance, the endpoints."""
         scenario, settings = configure(self, "guidance")
         self.scenario = scenario
         self.core = Guidance(scenario)
-        if self.core.needs_covariance or self.core.needs_estimate:
-            # The node graph carries the error field only; the estimate and its covariance
-            # reach the guidance with the vehicle-stack intake (issue 10).
-            used = next(s for s in scenario.sensors
-                        if s.guidance.policy in ("binary", "ternary")
-                        and (s.guidance.information != "error" or s.guidance.averse == "hazard"))
-            key, value = (("guidance.information", used.guidance.information)
-                          if used.guidance.information != "error"
-                          else ("guidance.averse", used.guidance.averse))
-            raise ConfigError(f"parameter '{key}' = '{value}' of sensor {used.name}: allowed in "
-                              "the node graph only information 'error' with averse "
-                              "'information' (truth-free guidance runs in-process: python -m "
-                              "hazard_core.study)")
+        gains = [s for s in scenario.sensors if s.guidance.policy in ("binary", "ternary")
+                 and s.guidance.information in ("gain", "weighted")]
+        if gains:  # they need whole columns of P, which observer/variance does not carry
+            raise ConfigError(f"parameter 'sensors.{gains[0].name}.guidance.information' = "
+                              f"'{gains[0].guidance.information}': allowed in the node graph "
+                              "error or variance (gain and weighted need the whole covariance:"
+                              " python -m hazard_core.study runs them in-process)")
+        self.stamped = str(settings["intake"]) == "stamped"
+        # the estimator's outputs this guidance needs, each a key of its sync
+        self.outputs = {key: topic for key, topic, need in (
+            (ERROR, Topics.OBSERVER_ERROR, self.core.needs_error),
+            (ESTIMATE, Topics.OBSERVER_ESTIMATE, self.core.needs_estimate),
+            (VARIANCE, Topics.OBSERVER_VARIANCE, self.core.needs_covariance)) if need}
         self.mesh = self.core.mesh
         self.names = [s.name for s in scenario.sensors]
         self.dt_ns = codecs.ns_from_seconds(scenario.time.dt)
@@ -149,23 +161,30 @@ class GuidanceNode(Node):
         self.input_timeout_ns = codecs.ns_from_seconds(float(settings["input_timeout"]))
         self.min_subscribers = int(settings["min_command_subscribers"])
         self.max_ahead_ns = int(settings["max_steps_ahead"]) * self.dt_ns
-        self.sync: StampSync[Measurement | FieldData] = StampSync([*self.names, ERROR])
+        keys = list(self.outputs) or [ERROR]  # baselines only: step on the error field
+        if not self.outputs:
+            self.outputs = {ERROR: Topics.OBSERVER_ERROR}
+        self.sync: StampSync[Measurement | FieldData] = StampSync(
+            keys if self.stamped else [*self.names, *keys])
+        self.local: dict[int, Any] = {}  # stamp -> local covariance (observer/variance)
         self.pub_cmd = [self.create_publisher(TwistStamped, rel(Topics.cmd_vel(n)), qos.COMMANDS,
                                               event_callbacks=quiet_pub()) for n in self.names]
         self.pub_diag = self.create_publisher(DiagnosticArray, rel(Topics.DIAGNOSTICS),
                                               qos.DIAGNOSTICS, event_callbacks=quiet_pub())
+        on_reading = self._on_stamped if self.stamped else self._on_measurement
         for n in self.names:
             self.create_subscription(PointCloud2, rel(Topics.measurement(n)),
-                                     lambda msg, n=n: self._on_measurement(n, msg), qos.LOCKSTEP,
+                                     partial(on_reading, n),
+                                     qos.READINGS if self.stamped else qos.LOCKSTEP,
                                      event_callbacks=quiet_sub())
-        self.create_subscription(PointCloud2, rel(Topics.OBSERVER_ERROR), self._on_error,
-                                 qos.FIELDS, event_callbacks=quiet_sub())
+        for key, topic in self.outputs.items():
+            self.create_subscription(PointCloud2, rel(topic), partial(self._on_output, key),
+                                     qos.FIELDS, event_callbacks=quiet_sub())
         # each sensor's newest odometry: (stamp ns, x m, y m, yaw rad, child frame)
         self.odom: list[tuple[int, float, float, float, str] | None] = [None] * len(self.names)
         for i, n in enumerate(self.names):
-            self.create_subscription(Odometry, rel(Topics.odom(n)),
-                                     lambda msg, i=i: self._on_odom(i, msg), qos.ODOMETRY_IN,
-                                     event_callbacks=quiet_sub())
+            self.create_subscription(Odometry, rel(Topics.odom(n)), partial(self._on_odom, i),
+                                     qos.ODOMETRY_IN, event_callbacks=quiet_sub())
         self.newest_error: int | None = None
         self.stale: list[str | None] = [None] * len(self.names)  # why, during an episode
         self.held: list[deque[TwistStamped]] = [deque(maxlen=qos.COMMANDS.depth)
@@ -184,19 +203,31 @@ class GuidanceNode(Node):
                                           self.reporter.reject,
                                           max_ahead=int(settings["max_steps_ahead"]))
         sim_time = bool(self.get_parameter("use_sim_time").value)
-        self.peers = peers.PeerWatch(self, peers.inputs("guidance", self.names, sim_time),
-                                     str(settings["peer_check"]), self.reporter,
+        rules = peers.inputs("guidance", self.names, sim_time)
+        if self.stamped:  # readings may come from any source (a reading_adapter, a driver)
+            rules = tuple(r for r in rules if Topics.sensor_of(r.topic) is None)
+        self.peers = peers.PeerWatch(self, rules, str(settings["peer_check"]), self.reporter,
                                      NodeFailedError)
+        self.readings = LatestReadings(self.names,
+                                       codecs.ns_from_seconds(settings["future_tolerance"]),
+                                       codecs.ns_from_seconds(settings["reading_gap"]))
+        self.origin_ns: int | None = None  # stamped intake: step 0 (0 on sim time)
         self.state = StateFile(settings["state_file"], scenario) if settings["state_file"] \
             else None
         self.catching_up = False
         self.newest_reading = -1
         resumed = self._resume()
+        self.topics = {n: self.resolve_topic_name(rel(Topics.measurement(n)))
+                       for n in self.names}
         self.waiting = WaitNotice(self, "guidance", self.sync, {
-            **{n: self.resolve_topic_name(rel(Topics.measurement(n))) for n in self.names},
-            ERROR: self.resolve_topic_name(rel(Topics.OBSERVER_ERROR))})
+            **self.topics,
+            **{k: self.resolve_topic_name(rel(t)) for k, t in self.outputs.items()}})
+        if self.stamped:
+            self.create_timer(0.5, self._check_gaps)
         self.get_logger().info(
-            f"guidance: {len(self.names)} sensor(s), policy {scenario.guidance.policy}"
+            f"guidance: {len(self.names)} sensor(s), policy {scenario.guidance.policy}, "
+            f"intake {settings['intake']}, on "
+            + ", ".join(self.resolve_topic_name(rel(t)) for t in self.outputs.values())
             + (f"; {resumed}" if resumed else ""))
 
     def _resume(self) -> str:
@@ -233,12 +264,49 @@ class GuidanceNode(Node):
             self.newest_reading = max(self.newest_reading, got.stamp_ns)
             self._process(self.sync.add(name, got.stamp_ns, got))
 
-    def _on_error(self, msg: PointCloud2) -> None:
-        got = self.intake.offer(Topics.OBSERVER_ERROR, ERROR, lambda w: validate.check_field(
-            msg, self.expected, w, "error field"))
+    def _on_output(self, key: str, msg: PointCloud2) -> None:
+        """An estimator output: observer/error, observer/estimate or observer/variance."""
+        topic = self.outputs[key]
+        local: list[Any] = []
+
+        def check(w: validate.Window) -> FieldData | validate.Rejection:
+            got = validate.check_field(msg, self.expected, w, topic.rsplit("/", 1)[-1])
+            if key == VARIANCE and isinstance(got, FieldData):
+                try:
+                    local.append(codecs.decode_variance(msg)[1])
+                except CodecError as exc:
+                    return validate.Rejection(validate.Reasons.MALFORMED, f"variance: {exc}")
+            return got
+
+        got = self.intake.offer(topic, key, check)
         if got is not None:
             self.newest_error = max(self.newest_error or 0, got.stamp_ns)
-            self._process(self.sync.add(ERROR, got.stamp_ns, got))
+            if local:
+                self.local[got.stamp_ns] = local[0]
+            self._process(self.sync.add(key, got.stamp_ns, got))
+
+    def _on_stamped(self, name: str, msg: PointCloud2) -> None:
+        """Stamped intake: a reading from any source, kept until a step asks for it."""
+        topic = self.topics[name]
+        got = (self.intake.flood.admit(topic)
+               or check_stamped_measurement(msg, self.expected, name))
+        problem = (self.readings.offer(name, got, self._now_ns())
+                   if isinstance(got, Measurement) else got)
+        if problem is not None:
+            self.reporter.reject(topic, problem)
+
+    def _check_gaps(self) -> None:
+        entered, left = self.readings.gaps(self._now_ns())
+        for name in entered:
+            self.get_logger().warning(
+                f"guidance: no reading on {self.topics[name]} for more than "
+                f"{self.readings.gap_ns / 1e9:g} s: its dose runs on at its last reading")
+        for name in left:
+            self.get_logger().info(f"guidance: readings on {self.topics[name]} again")
+        if entered or left:
+            self.reporter.report_gaps([f"{self.topics[n]}: no reading for > "
+                                       f"{self.readings.gap_ns / 1e9:g} s"
+                                       for n in sorted(self.readings.in_gap)])
 
     # ---------------------------------------------------------------- safe commands
     def _now_ns(self) -> int:
@@ -357,7 +425,7 @@ class GuidanceNode(Node):
         msg.twist.angular.z = cmd.angular_z
         return msg
 
-    def _command(self, i: int, vx: float, vy: float, meas: Measurement, stamp_ns: int,
+    def _command(self, i: int, vx: float, vy: float, pos: Sequence[float], stamp_ns: int,
                  now: int) -> TwistStamped:
         """Sensor i's command for step ``stamp_ns``: the core's (vx, vy) through the pipeline
         (commands.CommandShaper.shape) at the newer of the step's measured position and the
@@ -365,7 +433,8 @@ class GuidanceNode(Node):
         if self._stale(i, now, stamp_ns):
             return self._encode(i, self.shaper.zero(), stamp_ns)
         odom = self.odom[i]
-        x, y = (odom[1], odom[2]) if odom is not None and odom[0] > stamp_ns else (meas.x, meas.y)
+        x, y = (odom[1], odom[2]) if odom is not None and odom[0] > stamp_ns \
+            else (float(pos[0]), float(pos[1]))
         try:
             cmd = self.shaper.shape(vx, vy, x=x, y=y, yaw=odom[3] if odom else None,
                                     dt=self.scenario.time.dt, v_max=self.v_max[i])
@@ -395,14 +464,30 @@ class GuidanceNode(Node):
 
     def _process(self, ready: list[tuple[int, dict[str, Measurement | FieldData]]]) -> None:
         for stamp, items in ready:
-            k = round(stamp / self.dt_ns)
-            meas = [items[n] for n in self.names]
-            err = items[ERROR]
-            assert isinstance(err, FieldData)
-            positions = np.array([[m.x, m.y] for m in meas if isinstance(m, Measurement)])
-            values = np.array([m.value for m in meas if isinstance(m, Measurement)])
+            local = self.local.pop(stamp, None)
+            for old in [t for t in self.local if t < stamp]:
+                del self.local[old]
+            if self.stamped:
+                got = self.readings.at(stamp)
+                if got is None:  # a sensor has not read yet: the WaitNotice says which
+                    continue
+                positions, values = got
+                if self.origin_ns is None:
+                    clock = self.get_clock()
+                    sim = isinstance(clock, ROSClock) and clock.ros_time_is_active
+                    self.origin_ns = 0 if sim else stamp
+                k = (stamp - self.origin_ns) // self.dt_ns
+            else:
+                k = round(stamp / self.dt_ns)
+                meas = [items[n] for n in self.names]
+                positions = np.array([[m.x, m.y] for m in meas if isinstance(m, Measurement)])
+                values = np.array([m.value for m in meas if isinstance(m, Measurement)])
+            fields = {key: f.values for key, f in items.items()
+                      if key in (ERROR, ESTIMATE) and isinstance(f, FieldData)}
+            cov = ElementCovariance(self.mesh, local) if local is not None else None
             try:
-                out = self.core.update(k, positions, values, err.values)
+                out = self.core.update(k, positions, values, fields.get(ERROR),
+                                       estimate=fields.get(ESTIMATE), covariance=cov)
             except ValueError as exc:  # validated inputs: should not happen
                 self.get_logger().error(f"guidance: step {k} failed: {exc}")
                 continue
@@ -414,9 +499,8 @@ class GuidanceNode(Node):
                 now = self._now_ns()
                 for i in range(len(self.pub_cmd)):  # inoperative sensors get zero
                     vx, vy = out.commands[i]
-                    m = meas[i]
-                    assert isinstance(m, Measurement)
-                    self._send(i, self._command(i, float(vx), float(vy), m, stamp, now))
+                    self._send(i, self._command(i, float(vx), float(vy), positions[i], stamp,
+                                                now))
             events: dict[str, list[tuple[float, str, float]]] = {n: [] for n in self.names}
             for name, ev in out.events:
                 events[name].append((ev.t, ev.mode.value, ev.m))

@@ -55,13 +55,13 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Mapping, Sequence
+from functools import partial
 from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -69,6 +69,7 @@ from sensor_msgs.msg import PointCloud2
 
 from hazard_core.plant import Plant
 from hazard_msgs_py import codecs, peers, qos, validate
+from hazard_msgs_py.lifecycle import ManagedNode
 from hazard_msgs_py.names import Topics
 from hazard_msgs_py.poses import FrameOffset, PoseHistory
 from hazard_msgs_py.runtime import (
@@ -96,9 +97,18 @@ WITHHELD_LOG_PERIOD_S = 2.0
 rel = Topics.relative  # every endpoint is relative to the node's namespace
 
 
-class PlantNode(Node):
+class PlantNode(ManagedNode):
     def __init__(self) -> None:
         super().__init__("plant")
+
+    @property
+    def finished(self) -> bool:
+        """The run has reached t_end (read after a step: set by :meth:`_publish`)."""
+        return self.done
+
+    def build(self) -> None:
+        """Configure (hazard_msgs_py.lifecycle): the scenario, the plant, the endpoints; the
+        first step goes out once the node is active and the graph is connected."""
         scenario, settings = configure(self, "plant")
         self.scenario = scenario
         self.mode = str(settings["mode"])
@@ -115,20 +125,22 @@ class PlantNode(Node):
         self.steps = scenario.time.steps
         mesh = self.core.disc.mesh
         self._x_nodes, self._y_nodes = mesh.x_nodes, mesh.y_nodes
-        ev = {"event_callbacks": quiet_pub()}
-        self.pub_clock = self.create_publisher(Clock, rel(Topics.CLOCK), qos.CLOCK, **ev)
+        self.pub_clock = self.create_publisher(Clock, rel(Topics.CLOCK), qos.CLOCK,
+                                               event_callbacks=quiet_pub())
         self.pub_field = self.create_publisher(PointCloud2, rel(Topics.PLANT_FIELD), qos.FIELDS,
-                                               **ev)
+                                               event_callbacks=quiet_pub())
         self.pub_meas = [self.create_publisher(PointCloud2, rel(Topics.measurement(n)),
-                                               qos.LOCKSTEP, **ev) for n in self.names]
-        self.pub_odom = [self.create_publisher(Odometry, rel(Topics.odom(n)), qos.LOCKSTEP, **ev)
+                                               qos.LOCKSTEP, event_callbacks=quiet_pub())
+                         for n in self.names]
+        self.pub_odom = [self.create_publisher(Odometry, rel(Topics.odom(n)), qos.LOCKSTEP,
+                                               event_callbacks=quiet_pub())
                          for n in self.names] if not self.external else []
         # Latest command per sensor: (stamp ns, vx, vy); lockstep keeps them by stamp.
         self._latest: list[tuple[int, float, float] | None] = [None] * len(self.names)
         self._by_stamp: list[dict[int, tuple[float, float]]] = [{} for _ in self.names]
         self._cmd_subs = [
             self.create_subscription(TwistStamped, rel(Topics.cmd_vel(n)),
-                                     lambda msg, i=i: self._on_cmd(i, msg), qos.COMMANDS,
+                                     partial(self._on_cmd, i), qos.COMMANDS,
                                      event_callbacks=quiet_sub())
             for i, n in enumerate(self.names)] if not self.external else []
         self.expected = validate.Expected.from_scenario(scenario, self._x_nodes, self._y_nodes)
@@ -168,8 +180,8 @@ class PlantNode(Node):
         self._withheld_logged = [0.0] * len(self.names)
         self._odom_subs = [
             self.create_subscription(Odometry, rel(Topics.odom(n)),
-                                     lambda msg, i=i: self._on_odom(i, msg),
-                                     ODOM_QOS, event_callbacks=quiet_sub())
+                                     partial(self._on_odom, i), ODOM_QOS,
+                                     event_callbacks=quiet_sub())
             for i, n in enumerate(self.names)]
         self._guidance_topics = [self.resolve_topic_name(rel(Topics.cmd_vel(n)))
                                  for n in self.names]
@@ -389,7 +401,7 @@ class PlantNode(Node):
                 self.core.advance()
                 self.flood.reached(self.core.k)
                 self._publish()
-                if self.done:
+                if self.finished:
                     break
                 continue
             now = self.core.k * self.dt_ns
@@ -400,7 +412,7 @@ class PlantNode(Node):
             self.core.step(cmds)
             self.flood.reached(self.core.k)
             self._publish()
-            if self.done:
+            if self.finished:
                 break
 
     def _on_set_parameters(self, params: Sequence[Parameter]) -> SetParametersResult:
