@@ -20,14 +20,17 @@ Found with it: the odometry trails the present by its latency, so at a step's ti
 has no sample after it and holds the newest one (every reading in run 1 is held): the reading
 is taken up to latency + one odometry period behind the vehicle (about 16 mm at 0.4 m/s here).
 
-Run 2 (observer and guidance with no plant, fed by readings of an analytic plume) needs the
-truth-free intake of issue 10 point 3 and is not here yet.
+* run 2: no plant. The vehicle on wall time; a gas "driver" in the test publishes a bare
+  std_msgs/Float64 at 10 Hz, the plume (the scenario's PDE solved here by hazard_core) at the
+  vehicle's odometry position; the reading_adapter pairs it with the odometry; the observer and
+  the guidance run the stamped intake on wall time, the guidance on the truth-free variance of
+  a Kalman filter (observer/variance): the estimate's error falls, and ends below the error of
+  the same estimator without readings, and the vehicle gets non-zero commands and moves.
 """
 
 from __future__ import annotations
 
 import bisect
-import importlib.util
 import itertools
 import math
 import signal
@@ -46,7 +49,6 @@ from sensor_msgs.msg import PointCloud2
 from graph_helpers import Launcher, NodeProcess, Probe, p
 from hazard_core.scenario import load_scenario
 from hazard_msgs_py import codecs
-from hazard_msgs_py.params import NODE_DEFAULTS
 
 pytestmark = [pytest.mark.ros, pytest.mark.filterwarnings(
     r"ignore:module 'sre_\w+' is deprecated:DeprecationWarning")]
@@ -67,23 +69,6 @@ WIDE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
 VOLATILE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000,
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)
-
-def _wired(module: str, word: str) -> bool:
-    """Whether a node module's source mentions ``word`` (a setting it implements)."""
-    spec = importlib.util.find_spec(module)
-    return bool(spec and spec.origin and word in Path(spec.origin).read_text())
-
-
-_EXTERNAL = ("vehicles" in NODE_DEFAULTS["plant"]
-             and _wired("hazard_plant.plant_node", "external"))
-_INPUT_TIMEOUT = ("input_timeout" in NODE_DEFAULTS["guidance"]
-                  and _wired("hazard_guidance.guidance_node", "input_timeout"))
-needs_external = pytest.mark.skipif(
-    not _EXTERNAL, reason="needs the plant setting 'vehicles: external' (issue 10 point 2)")
-needs_input_timeout = pytest.mark.skipif(
-    not _INPUT_TIMEOUT, reason="needs the guidance setting 'input_timeout' wired in "
-    "guidance_node.py (issue 10 point 4)")
-
 
 @dataclass(frozen=True)
 class Odom:
@@ -192,7 +177,6 @@ def _positive_dose(t0: float, t1: float, z0: float, z1: float) -> float:
     return 0.5 * h * pos * pos / (abs(z0) + abs(z1))
 
 
-@needs_external
 def test_run1_reading_poses_domain_and_dose(launcher: Launcher, domain_id: int,
                                             probe: Probe) -> None:
     t_end = 6.0
@@ -280,8 +264,6 @@ def test_run1_reading_poses_domain_and_dose(launcher: Launcher, domain_id: int,
         assert "Traceback" not in proc.output(), proc.output()[-2000:]
 
 
-@needs_external
-@needs_input_timeout
 def test_run3_killed_vehicle_gets_zero_commands(launcher: Launcher, domain_id: int,
                                                 probe: Probe) -> None:
     rig, vehicle, procs = _start(launcher, domain_id, probe, 60.0,
@@ -342,3 +324,94 @@ def test_run3_killed_vehicle_gets_zero_commands(launcher: Launcher, domain_id: i
           f"{(zero.received_ns - killed_ns) / 1e9:.3f} s after the kill, stamped "
           f"{(zero.stamp_ns - last_odom) / 1e9:.3f} s after the last odometry (input_timeout "
           f"{INPUT_TIMEOUT} s)")
+
+
+def test_run2_no_plant_readings_at_10_hz_with_wall_stamps(launcher: Launcher, domain_id: int,
+                                                          probe: Probe, tmp_path: Path) -> None:
+    import numpy as np
+    import yaml
+    from std_msgs.msg import Float64
+
+    from hazard_core.observer import Observer
+    from hazard_core.plant import Plant
+    from hazard_msgs_py import qos
+    from hazard_msgs_py.names import Topics
+
+    scn = load_scenario("paper").with_overrides({
+        "guidance.information": "variance", "observer.kind": "kalman", "time.t_end": 60.0})
+    path = tmp_path / "truth_free.yaml"
+    path.write_text(yaml.safe_dump(scn.to_dict(), sort_keys=False))
+    x0, y0 = scn.sensors[0].position
+    rig = Rig(probe)
+    est = probe.record(Topics.OBSERVER_ESTIMATE, PointCloud2, qos.FIELDS)
+    err = probe.record(Topics.OBSERVER_ERROR, PointCloud2, qos.FIELDS)
+    gas = probe.publisher(f"{NS}/reading", Float64, qos.READINGS)
+    vehicle = launcher.vehicle(domain_id, NS, [*p("x0", float(x0)), *p("y0", float(y0)),
+                                               *p("tau", TAU), *p("latency", LATENCY),
+                                               *p("noise_std", NOISE), *p("seed", 5)])
+    adapter = launcher.node("reading_adapter", domain_id, [*p("sensor", SENSOR)])
+    stamped = [*p("scenario", str(path)), *p("intake", "stamped"), *p("max_latency", 0.3)]
+    observer = launcher.node("observer", domain_id, stamped)
+    guidance = launcher.node("guidance", domain_id, [*stamped, *p("input_timeout", 1.0),
+                                                     *p("stopping_time", 4 * TAU)])
+    watched = [vehicle, adapter, observer, guidance]
+    probe.spin_until(lambda: bool(est.messages) and bool(rig.odom)
+                     and gas.get_subscription_count() > 0, 60,
+                     "the first estimate, odometry and the adapter", watched)
+    assert "on /observer/variance" in guidance.output(), guidance.output()[-2000:]
+    origin = min(est.stamps)  # the observer's step 0 (wall time floored to dt)
+    dt = codecs.ns_from_seconds(scn.time.dt)
+    truth = Plant(scn)  # the plume, solved here on the observer's steps
+    fields: dict[int, np.ndarray] = {0: truth.field()}
+    still = np.zeros((1, 2))
+
+    def plume_at(k: int) -> np.ndarray:
+        while truth.k < k:
+            truth.step(still)  # its own vehicle is not used: only the field
+            fields[truth.k] = truth.field()
+        return fields[k]
+
+    clock = probe.node.get_clock()
+    mesh = truth.disc.mesh
+    end = clock.now().nanoseconds + 6_000_000_000
+    next_reading = clock.now().nanoseconds
+    while clock.now().nanoseconds < end:  # 6 s of readings at 10 Hz, wall stamps
+        now = clock.now().nanoseconds
+        if now >= next_reading:
+            here = rig.odom[-1]  # (noise may put it a hair outside the domain)
+            x, y = min(max(here.x, 0.0), 1.0), min(max(here.y, 0.0), 1.0)
+            k = (now - origin) // dt
+            gas.publish(Float64(data=float(mesh.value_at(plume_at(k), x, y))))
+            next_reading += 100_000_000
+        for proc in watched:
+            assert proc.running(), proc.output()[-2000:]
+        probe.executor.spin_once(timeout_sec=0.005)
+    assert err.messages == []  # no truth in the graph: no error field
+    # the estimate's error against the plume, at its steps, and the same estimator's without
+    # readings (open loop, the same steps)
+    got = {codecs.ns_from_stamp(m.header.stamp): codecs.decode_field(m).values
+           for m in est.messages}
+    steps = sorted(got)
+    blind = Observer(scn)
+    nan = np.array([math.nan])
+    errors, open_loop = [], []
+    for stamp in steps:
+        k = (stamp - origin) // dt
+        u = plume_at(k)
+        errors.append(float(np.sqrt(np.mean((got[stamp] - u) ** 2))))
+        open_loop.append(float(np.sqrt(np.mean(
+            (blind.update(k, np.array([[x0, y0]]), nan).estimate - u) ** 2))))
+    assert len(steps) > 300, len(steps)
+    early, late = errors[len(errors) // 10], statistics.median(errors[-50:])
+    assert late < 0.7 * early, f"estimate error {early:.3g} -> {late:.3g}: it did not fall"
+    blind_late = statistics.median(open_loop[-50:])
+    print(f"run 2: error {early:.4g} -> {late:.4g}; without readings {blind_late:.4g}")
+    assert late < blind_late, f"with readings {late:.3g}, without {blind_late:.3g}"
+    moving = [c for c in rig.cmds if math.hypot(c.vx, c.vy) > 1e-6]
+    assert len(moving) > 100, (f"{len(moving)} non-zero commands of {len(rig.cmds)}; "
+                               f"guidance: {guidance.output()[-3000:]}")
+    assert math.hypot(rig.odom[-1].x - x0, rig.odom[-1].y - y0) > 0.05, "the vehicle stayed"
+    edge = 5 * NOISE  # the odometry's noise about a vehicle stopped at the fence
+    outside = [o for o in rig.odom if not (-edge <= o.x <= 1.0 + edge
+                                           and -edge <= o.y <= 1.0 + edge)]
+    assert not outside, f"the vehicle left the domain: {outside[0]}"

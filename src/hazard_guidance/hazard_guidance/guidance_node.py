@@ -158,6 +158,8 @@ class GuidanceNode(ManagedNode):
         self.shaper = commands.CommandShaper.from_settings(settings, scenario.domain.lx,
                                                            scenario.domain.ly)
         self.v_max = [s.vehicle.v_max for s in scenario.sensors]
+        # the geofence looks one step ahead, plus the vehicle's stopping time (its lag)
+        self.horizon_s = scenario.time.dt + float(settings["stopping_time"])
         self.input_timeout_ns = codecs.ns_from_seconds(float(settings["input_timeout"]))
         self.min_subscribers = int(settings["min_command_subscribers"])
         self.max_ahead_ns = int(settings["max_steps_ahead"]) * self.dt_ns
@@ -199,8 +201,10 @@ class GuidanceNode(ManagedNode):
         self.status_prefix = status_prefix(self.get_namespace())  # graphs share /diagnostics
         self.reporter = RejectionReporter(self, "guidance", lambda: self.sync.last_done or 0,
                                           publisher=self.pub_diag)
-        self.intake = validate.SyncIntake(self.sync, self.dt_ns, lambda: sim_now_ns(self),
-                                          self.reporter.reject,
+        # the window of the outputs' stamps: the graph's sim time, or (stamped intake) the
+        # node clock, sim or wall, that the observer stamps them with
+        now = self._now_ns if self.stamped else lambda: sim_now_ns(self)
+        self.intake = validate.SyncIntake(self.sync, self.dt_ns, now, self.reporter.reject,
                                           max_ahead=int(settings["max_steps_ahead"]))
         sim_time = bool(self.get_parameter("use_sim_time").value)
         rules = peers.inputs("guidance", self.names, sim_time)
@@ -437,7 +441,7 @@ class GuidanceNode(ManagedNode):
             else (float(pos[0]), float(pos[1]))
         try:
             cmd = self.shaper.shape(vx, vy, x=x, y=y, yaw=odom[3] if odom else None,
-                                    dt=self.scenario.time.dt, v_max=self.v_max[i])
+                                    dt=self.horizon_s, v_max=self.v_max[i])
         except commands.CommandError as exc:  # a validated position: should not happen
             self.get_logger().error(f"guidance: {self.names[i]}: {exc}: zero velocity")
             cmd = self.shaper.zero()

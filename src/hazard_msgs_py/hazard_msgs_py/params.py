@@ -164,6 +164,10 @@ NODE_SPECS: dict[str, tuple[Spec, ...]] = {
         Spec("geofence", "[xmin, ymin, xmax, ymax] inside the domain: a command that would "
              "take a vehicle out of it in one step is clipped at its edge ([]: the domain)",
              "m", range="[] or a rectangle in the domain"),
+        Spec("stopping_time", "Geofence horizon beyond the step: a command is clipped so "
+             "that position + v (dt + stopping_time) stays inside; a vehicle that follows its "
+             "command with a first-order lag tau approaches the fence critically damped, "
+             "without overshoot, from dt + stopping_time >= 4 tau", "s", 0.0, 60.0),
         Spec("input_timeout", "A sensor's commands are zero while its <sensor>/odom (once it "
              "has come) or the estimate is older than this on the node clock (0: off; else "
              "more than time.dt and than the odometry period; the default is two steps "
@@ -187,7 +191,8 @@ NODE_DEFAULTS: dict[str, dict[str, Any]] = {
                  "future_tolerance": 0.05,
                  "state_file": "", "command_frame": "map", "vehicle_kind": "holonomic",
                  "unicycle_k_v": 1.0, "unicycle_k_w": 2.0, "unicycle_w_max": 1.5,
-                 "geofence": [], "input_timeout": 1.0, "min_command_subscribers": 1},
+                 "geofence": [], "stopping_time": 0.0, "input_timeout": 1.0,
+                 "min_command_subscribers": 1},
 }
 CHOICES: dict[str, tuple[str, ...]] = {"mode": ("lockstep", "realtime"),
                                        "peer_check": ("fail", "warn", "off"),
@@ -197,7 +202,8 @@ CHOICES: dict[str, tuple[str, ...]] = {"mode": ("lockstep", "realtime"),
                                        "vehicle_kind": VEHICLE_KINDS,
                                        "intake": ("grid", "stamped")}
 ZERO_ALLOWED = frozenset({"peer_timeout", "odom_timeout", "odom_future_tolerance",
-                          "input_timeout", "max_latency", "future_tolerance", "reading_hold"})
+                          "input_timeout", "max_latency", "future_tolerance", "reading_hold",
+                          "stopping_time"})
 """Float settings whose lower bound is allowed itself (0 = off)."""
 ROS_BUILTIN = ("use_sim_time", "start_type_description_service", "autostart")
 """Parameters that rclpy (or hazard_msgs_py.lifecycle: ``autostart``) declares itself."""

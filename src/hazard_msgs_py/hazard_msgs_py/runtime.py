@@ -308,8 +308,8 @@ def _say_last_words(node: Node) -> None:
     """Call ``node.last_words()`` (the context is still up); a second stop signal or an error
     there cuts it short without a traceback."""
     words = getattr(node, "last_words", None)
-    if words is None:
-        return
+    if words is None or (isinstance(node, ManagedNode) and not node.active):
+        return  # not configured, or deactivated (its zero went out then)
     try:
         words()
     except KeyboardInterrupt:
