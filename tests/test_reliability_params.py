@@ -533,4 +533,5 @@ def test_a_node_with_valid_parameters_starts_and_stops_on_sigint(
     code = proc.wait(10.0)
     assert code == 0, f"{node} exit {code} on SIGINT; output:\n{proc.output()[-2000:]}"
     assert "Traceback" not in proc.output()
-    assert "error" not in proc.stderr().lower(), proc.stderr()
+    said = proc.stderr().lower().replace("/observer/error", "")  # a topic name, not a failure
+    assert "error" not in said, proc.stderr()

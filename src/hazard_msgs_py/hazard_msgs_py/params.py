@@ -416,7 +416,7 @@ def _node_range(s: Spec) -> str:
         return f"[{s.lo}, {s.hi}]"
     if s.hi is None or math.isinf(s.hi):
         return f"[{s.lo:g}, inf)" if s.pattern in ZERO_ALLOWED else f"({s.lo:g}, inf)"
-    return f"({s.lo:g}, {s.hi:g}]"
+    return f"[{s.lo:g}, {s.hi:g}]" if s.pattern in ZERO_ALLOWED else f"({s.lo:g}, {s.hi:g}]"
 
 
 def markdown_table(node_specs: Mapping[str, Sequence[Spec]] = NODE_SPECS) -> str:
