@@ -374,8 +374,10 @@ def test_a_leftover_graph_on_the_domain_fails_the_run(domain_id: int, launcher: 
     code, out, err = _hazard_run(launcher, domain_id)
     if code == 0:  # the run ended before discovery named the leftover's endpoints: then
         _undisturbed(out)  # nothing of it may have reached the result (the issue's rule)
-    else:
-        _assert_failed_naming(code, out, err, "unexpected publisher", "publishers of node '/")
+    elif "unexpected publisher" in err:
+        _assert_failed_naming(code, out, err, "publishers of node '/")
+    else:  # the leftover's lifecycle services are seen before its publishers' names
+        _assert_failed_naming(code, out, err, "a second graph (a leftover run?)")
 
 
 @graph

@@ -51,14 +51,13 @@ BAD_NODE_INPUT = {
     "unknown_parameter": (["-p", "foo:=1"], "foo"),
     "eps_out_of_band": (["-p", "guidance.eps:=9.0"], "guidance.eps"),
     "mesh_too_coarse": (["-p", "mesh.nx:=1"], "mesh.nx"),
-    # the graph carries the error field only: truth-free guidance runs in-process for now
-    "variance_in_graph": (["-p", "guidance.information:=variance"], "guidance.information"),
-    "hazard_averse_in_graph": (["-p", "guidance.averse:=hazard"], "guidance.averse"),
+    # observer/variance carries the local covariance, not the columns the gain measures need
+    "gain_in_graph": (["-p", "guidance.information:=gain"], "guidance.information"),
 }
 CASES = [("plant", case) for case in BAD_NODE_INPUT if "graph" not in case] + [
     (node, case) for node in ("observer", "guidance")
     for case in ("missing_params_file", "unknown_parameter", "eps_out_of_band")] + [
-    ("guidance", "variance_in_graph"), ("guidance", "hazard_averse_in_graph")]
+    ("guidance", "gain_in_graph")]
 
 
 @pytest.mark.parametrize(("node", "case"), CASES, ids=[f"{n}-{c}" for n, c in CASES])

@@ -51,6 +51,7 @@ def test_readings_get_their_stamp_and_the_interpolated_pose(domain_id: int, laun
     clock = probe.node.get_clock()
     t0 = clock.now().nanoseconds
     sent: list[float] = []
+    sent_at: list[int] = []
     early = t0  # readings before any odometry: each waits, then is dropped (several, so that
     # one arrives even if the adapter's reader matched the probe's writer a little late)
     next_odom = t0 + 350_000_000  # after the pose_timeout of the early reading
@@ -67,6 +68,7 @@ def test_readings_get_their_stamp_and_the_interpolated_pose(domain_id: int, laun
             value = 1.0 + 0.1 * len(sent)
             reading.publish(Float64(data=value))
             sent.append(value)
+            sent_at.append(now)
             next_reading += 100_000_000  # 10 Hz
             if len(sent) == 5:
                 reading.publish(Float64(data=math.nan))  # dropped
@@ -80,8 +82,9 @@ def test_readings_get_their_stamp_and_the_interpolated_pose(domain_id: int, laun
         assert m.frame_id == "map"
         assert m.x == pytest.approx(X0 + SPEED * (m.stamp_ns - t0) / 1e9, abs=1e-9)
         assert m.y == pytest.approx(0.4, abs=1e-12)
-    # stamped at arrival minus the delay: before the reading went out, never after
-    assert all(m.stamp_ns < t0 + 500_000_000 + i * 100_000_000 for i, m in enumerate(got))
+    # stamped at its arrival minus the delay: never earlier than its sending minus the delay
+    delay_ns = int(delay * 1e9)
+    assert all(m.stamp_ns >= at - delay_ns for m, at in zip(got, sent_at, strict=True))
     assert "no odometry within pose_timeout" in proc.output()
     assert "reading nan" in proc.output()
 

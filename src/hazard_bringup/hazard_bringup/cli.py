@@ -205,11 +205,17 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
             graph.start()
         try:  # hazard run is the lifecycle manager: configure all, then activate
             bring_up(monitor, lambda: executor.spin_once(timeout_sec=0.02),
-                     [n for n, _, _ in NODES], lambda: _exited(graph, policy))
+                     [n for n, _, _ in NODES], lambda: _exited(graph, policy),
+                     timeout=args.stall_timeout, shared=args.partition == "none")
         except TransitionError as exc:
+            monitor.check_peers()  # a leftover graph's nodes answering is the better reason
             said = [line.split(": error: ", 1)[1] for n, _, _ in NODES
                     for line in graph.tail(n, 20).splitlines() if ": error: " in line]
-            raise RunFailedError(f"{exc}" + (f": {said[0]}" if said else "")) from None
+            if said:
+                raise RunFailedError(f"{exc}: {said[0]}") from None
+            raise RunFailedError(f"the {policy} run made no progress for "
+                                 f"{args.stall_timeout:g} s while its nodes were brought up "
+                                 f"({exc}); the nodes' logs are in {log_dir}") from None
         while not monitor.done:
             # spin_once, not spin_until_future_complete on a never-done Future: rclpy 7.1.6
             # adds a wake callback to that Future on every call (0.6 kB a step, for good)

@@ -44,11 +44,14 @@ def _wait(spin: Callable[[], None], done: Callable[[], bool], deadline: float,
 
 
 def bring_up(node: Any, spin: Callable[[], None], names: Sequence[str],
-             alive: Callable[[], str | None], timeout: float = 30.0) -> float:
+             alive: Callable[[], str | None], timeout: float = 30.0,
+             shared: bool = False) -> float:
     """Configure, then activate, the nodes ``names`` (in :data:`ORDER`) through their
     change_state services, as seen from ``node`` (in the graph's namespace); ``spin`` runs
-    one executor pass, ``alive`` names a node that has exited (or None). Returns the seconds
-    it took.
+    one executor pass, ``alive`` names a node that has exited (or None); ``shared``: the run
+    shares its DDS partition, so a second server of a node's service is another graph's (in a
+    partition of its own, endpoints of other partitions are listed but never answer). Returns
+    the seconds it took.
 
     Raises:
         TransitionError: a node exited, its service did not appear within ``timeout``, or it
@@ -64,6 +67,11 @@ def bring_up(node: Any, spin: Callable[[], None], names: Sequence[str],
             missing = [n for n, c in clients.items() if not c.service_is_ready()]
             raise TransitionError(f"no lifecycle service of node(s) {', '.join(missing)} "
                                   f"after {timeout:g} s")
+        for client in clients.values() if shared else ():
+            servers = node.count_services(client.srv_name)
+            if servers > 1:  # a request would go to whichever answers first
+                raise TransitionError(f"{servers} nodes serve {client.srv_name}: a second "
+                                      "graph (a leftover run?) on this ROS domain")
         for label, tid in (("configure", Transition.TRANSITION_CONFIGURE),
                            ("activate", Transition.TRANSITION_ACTIVATE)):
             futures: dict[str, Any] = {}

@@ -65,7 +65,7 @@ from hazard_core.policy import Mode
 from hazard_core.scenario import Scenario
 from hazard_msgs_py import codecs, commands, peers, qos, validate
 from hazard_msgs_py.codecs import CodecError, FieldData, Measurement, SensorHealth
-from hazard_msgs_py.intake import LatestReadings, check_stamped_measurement
+from hazard_msgs_py.intake import LatestReadings, SensorReadings
 from hazard_msgs_py.lifecycle import ManagedNode
 from hazard_msgs_py.names import Frames, Topics, status_prefix
 from hazard_msgs_py.runtime import (
@@ -173,12 +173,6 @@ class GuidanceNode(ManagedNode):
                                               event_callbacks=quiet_pub()) for n in self.names]
         self.pub_diag = self.create_publisher(DiagnosticArray, rel(Topics.DIAGNOSTICS),
                                               qos.DIAGNOSTICS, event_callbacks=quiet_pub())
-        on_reading = self._on_stamped if self.stamped else self._on_measurement
-        for n in self.names:
-            self.create_subscription(PointCloud2, rel(Topics.measurement(n)),
-                                     partial(on_reading, n),
-                                     qos.READINGS if self.stamped else qos.LOCKSTEP,
-                                     event_callbacks=quiet_sub())
         for key, topic in self.outputs.items():
             self.create_subscription(PointCloud2, rel(topic), partial(self._on_output, key),
                                      qos.FIELDS, event_callbacks=quiet_sub())
@@ -221,8 +215,13 @@ class GuidanceNode(ManagedNode):
         self.catching_up = False
         self.newest_reading = -1
         resumed = self._resume()
-        self.topics = {n: self.resolve_topic_name(rel(Topics.measurement(n)))
-                       for n in self.names}
+        # the one input path of the sensors' readings (hazard_msgs_py.intake), either intake
+        self.sensors = SensorReadings(
+            self, self.names, self.expected, self.intake, self.reporter,
+            sink=self.readings if self.stamped else None,
+            on_grid=None if self.stamped else self._on_measurement,
+            operative=lambda n: self.meters[n].alive)
+        self.topics = self.sensors.topics
         self.waiting = WaitNotice(self, "guidance", self.sync, {
             **self.topics,
             **{k: self.resolve_topic_name(rel(t)) for k, t in self.outputs.items()}})
@@ -259,14 +258,9 @@ class GuidanceNode(ManagedNode):
         return (f"resumed from {self.state.path} after t = {self.core.k * self.dt_ns / 1e9:g}"
                 f" s: {masses}")
 
-    def _on_measurement(self, name: str, msg: PointCloud2) -> None:
-        operative = self.meters[name].alive
-        got = self.intake.offer(Topics.measurement(name), name,
-                                lambda w: validate.check_measurement(msg, self.expected, name, w,
-                                                                     operative))
-        if got is not None:
-            self.newest_reading = max(self.newest_reading, got.stamp_ns)
-            self._process(self.sync.add(name, got.stamp_ns, got))
+    def _on_measurement(self, name: str, got: Measurement) -> None:
+        self.newest_reading = max(self.newest_reading, got.stamp_ns)
+        self._process(self.sync.add(name, got.stamp_ns, got))
 
     def _on_output(self, key: str, msg: PointCloud2) -> None:
         """An estimator output: observer/error, observer/estimate or observer/variance."""
@@ -288,16 +282,6 @@ class GuidanceNode(ManagedNode):
             if local:
                 self.local[got.stamp_ns] = local[0]
             self._process(self.sync.add(key, got.stamp_ns, got))
-
-    def _on_stamped(self, name: str, msg: PointCloud2) -> None:
-        """Stamped intake: a reading from any source, kept until a step asks for it."""
-        topic = self.topics[name]
-        got = (self.intake.flood.admit(topic)
-               or check_stamped_measurement(msg, self.expected, name))
-        problem = (self.readings.offer(name, got, self._now_ns())
-                   if isinstance(got, Measurement) else got)
-        if problem is not None:
-            self.reporter.reject(topic, problem)
 
     def _check_gaps(self) -> None:
         entered, left = self.readings.gaps(self._now_ns())

@@ -32,8 +32,10 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
+from typing import Any
 
 import numpy as np
 from sensor_msgs.msg import PointCloud2
@@ -45,12 +47,13 @@ from hazard_msgs_py.validate import (
     Expected,
     Reasons,
     Rejection,
+    check_measurement,
     frame_problem,
     position_problem,
 )
 
-__all__ = ["LatestReadings", "StampedReading", "StampedReadings", "StepReadings",
-           "check_stamped_measurement"]
+__all__ = ["LatestReadings", "SensorReadings", "StampedReading", "StampedReadings",
+           "StepReadings", "check_stamped_measurement"]
 
 MAX_PER_SENSOR = 1000
 """Readings kept per sensor while their step is open (a flood beyond it drops the oldest)."""
@@ -296,3 +299,60 @@ class LatestReadings:
                 self.in_gap.discard(name)
                 left.append(name)
         return entered, left
+
+
+class SensorReadings:
+    """The one input path of the observer and the guidance for the sensors' readings, on either
+    intake: it subscribes every ``<sensor>/measurement`` (relative), checks each message and
+    hands it on.
+
+    * ``grid`` (``sink`` None): the plant's readings, on :data:`qos.LOCKSTEP`, through the
+      node's :class:`~hazard_msgs_py.validate.SyncIntake` (flood gate, stamp window, duplicate)
+      and :func:`~hazard_msgs_py.validate.check_measurement`; an accepted one goes to
+      ``on_grid(sensor, measurement)`` (the node files it in its StampSync).
+    * ``stamped`` (``sink`` a :class:`StampedReadings` or :class:`LatestReadings`): readings
+      from any source, on :data:`qos.READINGS`, through the flood gate and
+      :func:`check_stamped_measurement`, then filed in ``sink`` at the node clock's time.
+
+    A rejected message goes to the node's reporter, counted per reason.
+    """
+
+    def __init__(self, node: Any, names: Sequence[str], expected: Expected, intake: Any,
+                 reporter: Any, *, sink: StampedReadings | LatestReadings | None = None,
+                 on_grid: Callable[[str, Measurement], None] | None = None,
+                 operative: Callable[[str], bool] = lambda _name: True) -> None:
+        from hazard_msgs_py import qos
+        from hazard_msgs_py.names import Topics
+        from hazard_msgs_py.runtime import quiet_sub
+
+        if (sink is None) == (on_grid is None):
+            raise ValueError("SensorReadings needs a sink (stamped) or on_grid (grid)")
+        self._node, self._expected, self._intake = node, expected, intake
+        self._reporter, self._sink, self._on_grid, self._operative = (reporter, sink, on_grid,
+                                                                      operative)
+        self.topics = {n: node.resolve_topic_name(Topics.relative(Topics.measurement(n)))
+                       for n in names}
+        """Each sensor's measurement topic as the node resolved it (for logs)."""
+        self._contract = {n: Topics.measurement(n) for n in names}
+        handler = self._on_grid_msg if sink is None else self._on_stamped_msg
+        profile = qos.LOCKSTEP if sink is None else qos.READINGS
+        for n in names:
+            node.create_subscription(PointCloud2, Topics.relative(Topics.measurement(n)),
+                                     partial(handler, n), profile, event_callbacks=quiet_sub())
+
+    def _on_grid_msg(self, name: str, msg: PointCloud2) -> None:
+        operative = self._operative(name)
+        got = self._intake.offer(self._contract[name], name, lambda w: check_measurement(
+            msg, self._expected, name, w, operative))
+        if got is not None and self._on_grid is not None:
+            self._on_grid(name, got)
+
+    def _on_stamped_msg(self, name: str, msg: PointCloud2) -> None:
+        topic = self.topics[name]
+        got = (self._intake.flood.admit(topic)
+               or check_stamped_measurement(msg, self._expected, name))
+        now: int = self._node.get_clock().now().nanoseconds
+        assert self._sink is not None
+        problem = self._sink.offer(name, got, now) if isinstance(got, Measurement) else got
+        if problem is not None:
+            self._reporter.reject(topic, problem)

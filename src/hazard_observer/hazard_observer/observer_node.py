@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
-from functools import partial
 
 import numpy as np
 from geometry_msgs.msg import Vector3Stamped
@@ -42,7 +41,7 @@ from hazard_core.covariance import local_covariance
 from hazard_core.observer import Observer
 from hazard_msgs_py import codecs, peers, qos, validate
 from hazard_msgs_py.codecs import FieldData, Measurement
-from hazard_msgs_py.intake import StampedReadings, check_stamped_measurement
+from hazard_msgs_py.intake import SensorReadings, StampedReadings
 from hazard_msgs_py.lifecycle import ManagedNode
 from hazard_msgs_py.names import Topics
 from hazard_msgs_py.runtime import (
@@ -86,12 +85,6 @@ class ObserverNode(ManagedNode):
                                               qos.FIELDS, event_callbacks=quiet_pub())
                         if self.core.covariance() is not None or self.core.kind == "kalman"
                         else None)
-        readings = qos.READINGS if self.stamped else qos.LOCKSTEP
-        on_reading = self._on_stamped if self.stamped else self._on_measurement
-        for n in self.names:
-            self.create_subscription(PointCloud2, rel(Topics.measurement(n)),
-                                     partial(on_reading, n), readings,
-                                     event_callbacks=quiet_sub())
         self.create_subscription(PointCloud2, rel(Topics.PLANT_FIELD),
                                  self._on_truth if self.stamped else self._on_field,
                                  qos.FIELDS, event_callbacks=quiet_sub())
@@ -108,16 +101,20 @@ class ObserverNode(ManagedNode):
             rules = tuple(r for r in rules if Topics.sensor_of(r.topic) is None)
         self.peers = peers.PeerWatch(self, rules, str(settings["peer_check"]), self.reporter,
                                      NodeFailedError)
-        topics = {n: self.resolve_topic_name(rel(Topics.measurement(n))) for n in self.names}
+        self.readings = StampedReadings(
+            self.names, self.dt_ns, codecs.ns_from_seconds(settings["max_latency"]),
+            codecs.ns_from_seconds(settings["reading_hold"]),
+            codecs.ns_from_seconds(settings["future_tolerance"]),
+            codecs.ns_from_seconds(settings["reading_gap"]), once=self.core.kind == "kalman")
+        # the one input path of the sensors' readings (hazard_msgs_py.intake), either intake
+        self.sensors = SensorReadings(
+            self, self.names, self.expected, self.intake, self.reporter,
+            sink=self.readings if self.stamped else None,
+            on_grid=None if self.stamped else self._on_measurement,
+            operative=lambda n: n not in self.dead)
+        topics = self.topics = self.sensors.topics
         if self.stamped:
-            self.readings = StampedReadings(
-                self.names, self.dt_ns, codecs.ns_from_seconds(settings["max_latency"]),
-                codecs.ns_from_seconds(settings["reading_hold"]),
-                codecs.ns_from_seconds(settings["future_tolerance"]),
-                codecs.ns_from_seconds(settings["reading_gap"]),
-                once=self.core.kind == "kalman")
             self.truth: dict[int, FieldData] = {}
-            self.topics = topics
             self.create_timer(scenario.time.dt, self._tick)  # on the node clock, sim or wall
             self.create_timer(0.5, self._check_gaps)
         else:
@@ -135,13 +132,8 @@ class ObserverNode(ManagedNode):
         return self.sync.last_done or 0
 
     # ------------------------------------------------------------------ grid intake
-    def _on_measurement(self, name: str, msg: PointCloud2) -> None:
-        operative = name not in self.dead
-        got = self.intake.offer(Topics.measurement(name), name,
-                                lambda w: validate.check_measurement(msg, self.expected, name, w,
-                                                                     operative))
-        if got is not None:
-            self._process(self.sync.add(name, got.stamp_ns, got))
+    def _on_measurement(self, name: str, got: Measurement) -> None:
+        self._process(self.sync.add(name, got.stamp_ns, got))
 
     def _on_field(self, msg: PointCloud2) -> None:
         got = self.intake.offer(Topics.PLANT_FIELD, FIELD, lambda w: validate.check_field(
@@ -185,15 +177,6 @@ class ObserverNode(ManagedNode):
     def _now_ns(self) -> int:
         now: int = self.get_clock().now().nanoseconds
         return now
-
-    def _on_stamped(self, name: str, msg: PointCloud2) -> None:
-        topic = self.topics[name]
-        got = (self.intake.flood.admit(topic)
-               or check_stamped_measurement(msg, self.expected, name))
-        problem = (self.readings.offer(name, got, self._now_ns())
-                   if isinstance(got, Measurement) else got)
-        if problem is not None:
-            self.reporter.reject(topic, problem)
 
     def _on_truth(self, msg: PointCloud2) -> None:
         """The plant's true field, kept by stamp for the step it belongs to (optional)."""
