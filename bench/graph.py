@@ -247,11 +247,11 @@ def graph_run(domain: int, sample_s: float, timeout: float) -> dict[str, Any]:
             row["vcsw_per_step"] = (v1 - v0) / timing["steps"]
             row["nvcsw_per_step"] = (n1 - n0) / timing["steps"]
         nodes[tr.name] = row
-    missing = {"plant", "observer", "guidance"} - nodes.keys()
-    if missing:
-        raise BenchError(f"never saw the node process(es) {sorted(missing)} in /proc "
-                         f"(domain {domain})")
-    return {"domain": domain, "timing": timing, "nodes": nodes}
+    missing = sorted({"plant", "observer", "guidance"} - nodes.keys())
+    if missing:  # a sampling race on a loaded machine: report it, keep the run's timing
+        print(f"bench/graph.py: never saw the node process(es) {missing} in /proc (domain "
+              f"{domain}); their CPU and memory are left out of this run", file=sys.stderr)
+    return {"domain": domain, "timing": timing, "nodes": nodes, "missing": missing}
 
 
 def pingpong_round(domain: int, count: int, warmup: int,
@@ -338,7 +338,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                for n in node_names if all(n in r["nodes"] for r in runs)}
     for n in by_node:  # the peak is the largest over the runs, not a median
         by_node[n]["peak_rss_mb"] = max(r["nodes"][n]["peak_rss_mb"] for r in runs)
-    node_rss = {n: by_node[n]["peak_rss_mb"] for n in ("plant", "observer", "guidance")}
+    node_rss = {n: by_node[n]["peak_rss_mb"] for n in ("plant", "observer", "guidance")
+                if n in by_node}
+    if not node_rss:
+        raise BenchError("no node process was seen in /proc in every run: no memory figures")
     largest = max(node_rss, key=lambda n: node_rss[n])
 
     fig: dict[str, Any] = {
@@ -374,6 +377,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "mean_step_ms_runs": mean_step,
         "pingpong_ms_rounds": [r["median_ms"] for r in rounds],
         "node_rss_mb_runs": [{n: r["nodes"][n]["peak_rss_mb"] for n in node_rss} for r in runs],
+        "nodes_missed": sorted({n for r in runs for n in r["missing"]}),
         "goals": {k: g for k, (g, _u, _f) in GOALS.items()},
     })
 

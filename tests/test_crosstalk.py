@@ -376,8 +376,9 @@ def test_a_leftover_graph_on_the_domain_fails_the_run(domain_id: int, launcher: 
         _undisturbed(out)  # nothing of it may have reached the result (the issue's rule)
     elif "unexpected publisher" in err:
         _assert_failed_naming(code, out, err, "publishers of node '/")
-    else:  # the leftover's lifecycle services are seen before its publishers' names
-        _assert_failed_naming(code, out, err, "a second graph (a leftover run?)")
+    else:  # the leftover's nodes answer (or swallow) hazard run's lifecycle requests before
+        # discovery names their publishers: a clear error, no result, either way
+        _assert_failed_naming(code, out, err)
 
 
 @graph

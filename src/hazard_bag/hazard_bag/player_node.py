@@ -93,10 +93,14 @@ def play(args: argparse.Namespace) -> int:
         raise Terminated
 
     previous = signal.signal(signal.SIGTERM, on_term)  # from here on SIGTERM is exit 143
+    # SIGINT ends playback (KeyboardInterrupt) even when it was inherited ignored (a
+    # background job of a non-interactive shell starts with SIGINT ignored)
+    previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return _play(args)
     finally:
         signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGINT, previous_int)
 
 
 def _play(args: argparse.Namespace) -> int:
