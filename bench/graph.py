@@ -213,10 +213,12 @@ def hazard_command() -> list[str]:
     return [exe] if exe else [sys.executable, "-m", "hazard_bringup.cli"]
 
 
-def graph_run(domain: int, sample_s: float, timeout: float) -> dict[str, Any]:
-    """One ``hazard run paper --policy ternary --json``: its timing plus the /proc traces."""
+def graph_run(domain: int, sample_s: float, timeout: float,
+              composed: bool = False) -> dict[str, Any]:
+    """One ``hazard run paper --policy ternary --json`` (``--composed``: the three nodes in one
+    process): its timing plus the /proc traces."""
     cmd = [*hazard_command(), "run", "paper", "--policy", "ternary", "--json",
-           "--domain-id", str(domain)]
+           "--domain-id", str(domain), *(["--composed"] if composed else [])]
     t_launch = time.monotonic()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=child_env(domain), stdin=subprocess.DEVNULL)
@@ -248,7 +250,7 @@ def graph_run(domain: int, sample_s: float, timeout: float) -> dict[str, Any]:
             row["nvcsw_per_step"] = (n1 - n0) / timing["steps"]
         nodes[tr.name] = row
     missing = sorted({"plant", "observer", "guidance"} - nodes.keys())
-    if missing:  # a sampling race on a loaded machine: report it, keep the run's timing
+    if missing and not composed:  # a sampling race on a loaded machine: report, keep the timing
         print(f"bench/graph.py: never saw the node process(es) {missing} in /proc (domain "
               f"{domain}); their CPU and memory are left out of this run", file=sys.stderr)
     return {"domain": domain, "timing": timing, "nodes": nodes, "missing": missing}
@@ -297,13 +299,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.runs < 1:
         ap.error(f"--runs {args.runs}: allowed >= 1")
     base = args.domain_id if args.domain_id is not None else random.randint(100, 200)
-    if not 0 <= base <= 231 - 2 * args.runs:
-        ap.error(f"--domain-id {base}: allowed 0..{231 - 2 * args.runs}")
+    if not 0 <= base <= 231 - 3 * args.runs:
+        ap.error(f"--domain-id {base}: allowed 0..{231 - 3 * args.runs}")
 
     t_start = time.perf_counter()
     load_before = os.getloadavg()[0]
     per_round = -(-args.exchanges // args.runs)
     runs: list[dict[str, Any]] = []
+    composed: list[dict[str, Any]] = []
     rounds: list[dict[str, Any]] = []
     try:
         for i in range(args.runs):
@@ -313,6 +316,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             progress(f"[{i + 1}/{args.runs}] hazard run paper --policy ternary "
                      f"(domain {base + 2 * i + 1}) ...")
             runs.append(graph_run(base + 2 * i + 1, args.sample_s, args.run_timeout))
+            progress(f"[{i + 1}/{args.runs}] hazard run paper --policy ternary --composed "
+                     f"(domain {base + 2 * args.runs + 1 + i}) ...")
+            composed.append(graph_run(base + 2 * args.runs + 1 + i, args.sample_s,
+                                      args.run_timeout, composed=True))
         events = None
         if not args.no_events:
             progress(f"ping-pong with EventsExecutor, {per_round} exchanges "
@@ -352,6 +359,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "mean_step_ms": statistics.median(mean_step),
     }
     fig["cycle_to_pingpong"] = fig["cycle_ms"] / fig["pingpong_ms"]
+    fig["composed_cycle_ms"] = statistics.median(r["timing"]["cycle_ms"] for r in composed)
+    fig["composed_cycle_ms_runs"] = [r["timing"]["cycle_ms"] for r in composed]
+    # CPU of all processes per cycle: the three nodes' and the monitor's, medians over runs
+    fig["cpu_ms_per_cycle"] = sum(by_node[n].get("cpu_ms_per_step", float("nan"))
+                                  for n in by_node)
     # The monitor's median inter-arrival collapses to its own per-message time when it falls
     # behind and drains a backlog of /diagnostics; the mean step cannot be fooled that way.
     fig["cycle_ms_suspect_runs"] = [i for i, (c, m) in enumerate(zip(cycles, mean_step,
@@ -398,6 +410,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         ("ping-pong round trip, p90", f"{fig['pingpong_p90_ms']:.3f} ms", "", ""),
         ("cycle / ping-pong", f"{fig['cycle_to_pingpong']:.2f}", "<= 3",
          ok("cycle_to_pingpong")),
+        ("composed cycle (--composed), median", f"{fig['composed_cycle_ms']:.3f} ms", "", ""),
+        ("CPU per cycle, all processes", f"{fig['cpu_ms_per_cycle']:.2f} ms", "<= 2 ms", ""),
         ("mean step / ping-pong", f"{fig['mean_step_to_pingpong']:.2f}", "", ""),
         *([("ping-pong, EventsExecutor, median", f"{fig['pingpong_events_ms']:.3f} ms", "", "")]
           if events else []),

@@ -17,5 +17,6 @@ setup(
     maintainer_email="dev@hazard-guidance.invalid",
     description="hazard run: starts the plant, observer and guidance nodes as processes and reports the study",
     license="Apache-2.0",
-    entry_points={"console_scripts": ["hazard = hazard_bringup.cli:main"]},
+    entry_points={"console_scripts": ["hazard = hazard_bringup.cli:main",
+                                      "composed = hazard_bringup.composed:main"]},
 )

@@ -51,6 +51,8 @@ from hazard_core.scenario import Scenario, load_scenario, scenario_from_dict
 from hazard_core.study import check_sampling, event_table, memory_budget, plot_problem, write_plot
 from hazard_msgs_py.names import Topics, validate_namespace
 
+GRAPH = ("graph", "hazard_bringup", "composed")
+"""``--composed``: the three nodes in one process (hazard_bringup.composed)."""
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 """Each stops the run cleanly; the exit code is 128 + the signal number (130, 143, 129)."""
@@ -181,6 +183,16 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
                      "-p", f"min_command_subscribers:={1 + (bag is not None)}"],
     }
     nodes = list(NODES)
+    if args.composed:  # one process: common arguments once, each node's own scoped to it
+        scoped = [*common, "-p", "peer_check:=fail", "-p", "autostart:=false"]
+        for name, _, _ in NODES:
+            own = params.pop(name)
+            for flag, value in zip(own[::2], own[1::2], strict=True):
+                if [flag, value] in [scoped[i:i + 2] for i in range(0, len(scoped), 2)]:
+                    continue  # a common one, already there
+                scoped += [flag, f"{name}:{value}" if flag == "-p" else value]
+        params[GRAPH[0]] = scoped
+        nodes = [GRAPH]
     if bag is not None:
         # the graph's names as they resolve (/clock: the recorder's remapped subscription)
         topics = ", ".join(Topics.in_namespace(t, ns)
@@ -209,7 +221,7 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
                      timeout=args.stall_timeout, shared=args.partition == "none")
         except TransitionError as exc:
             monitor.check_peers()  # a leftover graph's nodes answering is the better reason
-            said = [line.split(": error: ", 1)[1] for n, _, _ in NODES
+            said = [line.split(": error: ", 1)[1] for n, _, _ in nodes if n != "recorder"
                     for line in graph.tail(n, 20).splitlines() if ": error: " in line]
             if said:
                 raise RunFailedError(f"{exc}: {said[0]}") from None
@@ -253,7 +265,8 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
                 # A finished run: the recorder first, so it drains while the publishers are
                 # still up. A run cut short: the nodes first, or the recorder would drain a
                 # graph that keeps stepping until its deadline (30 s).
-                first = ["recorder"] if finished else [n for n, _, _ in NODES]
+                first = ["recorder"] if finished else [n for n, _, _ in nodes
+                                                       if n != "recorder"]
                 graph.stop(timeout=35.0 if finished else 5.0, only=first)
                 graph.stop(timeout=35.0, only=["recorder"])
             codes = graph.stop()
@@ -401,6 +414,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "/NS/plant/field, /NS/<sensor>/cmd_vel, ... and its sim time /NS/clock; "
                    "statuses on /diagnostics are named NS/...), so several graphs can share "
                    "a domain and a partition (default: the root namespace)")
+    r.add_argument("--composed", action="store_true",
+                   help="run the plant, observer and guidance in one process on one executor "
+                   "(hazard_bringup.composed; same results, shorter cycle), not three")
     r.add_argument("--json", action="store_true", help="print the JSON of hazard_core.study")
     r.add_argument("--log-dir", help="keep the nodes' logs here")
     r.add_argument("--plot", metavar="FILE.svg", help="also write mass and L2 error plots")

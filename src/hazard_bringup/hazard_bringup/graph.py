@@ -76,7 +76,8 @@ def find_executable(package: str, executable: str) -> Path:
             prefixes.append(parent)
     for prefix in prefixes:
         for cand in (prefix / package / "lib" / package / executable,
-                     prefix / "lib" / package / executable):
+                     prefix / "lib" / package / executable,
+                     prefix / package / "bin" / executable):  # hazard_bringup's own tools
             if cand.is_file() and os.access(cand, os.X_OK):
                 return cand
     raise GraphError(f"cannot find executable '{executable}' of package '{package}': build the "

@@ -328,9 +328,12 @@ def _sigint_deferred() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
-def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = None,
-        last_words: bool = False) -> int:
+def run(factory: Callable[[], Node | list[Node]], name: str,
+        args: Sequence[str] | None = None, last_words: bool = False) -> int:
     """Jazzy main(): returns the process exit code (0, or 2 on a configuration error).
+
+    ``factory`` makes the node, or a list of nodes composed in this process on one executor
+    (``hazard run --composed``); a node's parameters then come as ``-p <node>:<name>:=v``.
 
     ``last_words``: the node has a ``last_words()`` method that publishes what must go out
     before it goes (the guidance's zero commands); on SIGINT, SIGTERM or a failure it is
@@ -365,7 +368,7 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
     if _interrupted.is_set():  # stopped before rclpy's handlers were in place
         try_shutdown()
         return 0
-    node: Node | None = None
+    nodes: list[Node] = []
     code = 0
     try:
         _own_signals[0] = last_words
@@ -377,15 +380,18 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
         with _sigint_deferred():
             executor = SingleThreadedExecutor()
         try:
-            node = factory()
-            if isinstance(node, ManagedNode):
-                node.start()  # autostart: configure (exit 2 on a bad parameter), activate
+            made = factory()  # one node, or several composed in this process
+            for node in made if isinstance(made, list) else [made]:
+                nodes.append(node)
+                if isinstance(node, ManagedNode):
+                    node.start()  # autostart: configure (exit 2 on a bad parameter), activate
         except ParameterException as exc:  # rclpy's own checks (use_sim_time:=5, ...)
             raise ConfigError(_first_line(exc)) from None
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         if last_words:
-            node.create_timer(WAKE_PERIOD_S, lambda: None,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+            nodes[0].create_timer(WAKE_PERIOD_S, lambda: None,
+                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
         executor.spin()
     except (ConfigError, ScenarioError) as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
@@ -405,7 +411,7 @@ def run(factory: Callable[[], Node], name: str, args: Sequence[str] | None = Non
         # message conversion and came out as a RuntimeError ("Unable to convert call argument
         # '0'"): either way a clean stop, not a failure.
     finally:
-        if node is not None:
+        for node in nodes:
             if last_words and ok():
                 _say_last_words(node)
             node.destroy_node()  # type: ignore[no-untyped-call]
