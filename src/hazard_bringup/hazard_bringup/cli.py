@@ -276,7 +276,10 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     bad = {n: c for n, c in codes.items() if c not in (0, -2, 130)}
     if bad:
         name, code = next(iter(bad.items()))
-        raise RunFailedError(f"node '{name}' did not stop cleanly ({describe_exit(code)})")
+        tail = graph.tail(name, 12)
+        raise RunFailedError(f"node '{name}' did not stop cleanly ({describe_exit(code)}); its "
+                             f"last output:\n{tail}" if tail else
+                             f"node '{name}' did not stop cleanly ({describe_exit(code)})")
     missing = monitor.missing()
     if missing and args.mode == "lockstep":  # realtime may drop cycles by design
         raise RunFailedError(f"the run monitor missed the health of {len(missing)} step(s) "
