@@ -90,6 +90,13 @@ def test_a_sensor_silent_for_the_gap_time_is_in_a_gap_until_it_reads_again() -> 
     assert r.in_gap == {"b"}
 
 
+def test_a_reading_filed_before_the_start_and_stamped_before_it_is_never_injected() -> None:
+    r = _intake(once=True)  # (held, it would be past its hold anyway)
+    assert r.offer("a", _m(100 * MS, 7.0), 505 * MS) is None  # before start(): not yet known
+    r.start(505 * MS, sim_time=True)  # the first step is 500 ms: 100 ms is long closed
+    assert all(math.isnan(s.values[0]) for s in r.due(600 * MS))
+
+
 def test_on_sim_time_the_origin_is_zero_and_earlier_steps_are_closed() -> None:
     r = _intake()
     r.start(505 * MS, sim_time=True)

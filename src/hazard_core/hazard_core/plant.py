@@ -109,12 +109,18 @@ class Plant:
                 self._values[i] = np.nan
                 continue
             x, y = veh.position.tolist()  # plain floats
-            z = sensor_stencil(self.disc, veh.spec, x, y).apply(self.integrator.u)
-            noisy = self._noise.get(i)
-            if noisy is not None:
-                z += noisy[0] * float(noisy[1].standard_normal())
-            meter.update(t, z)
-            self._values[i] = z
+            self._sample(i, x, y, t)
+
+    def _sample(self, i: int, x: float, y: float, t: float) -> None:
+        """Sensor i's reading at (x, y) m and time t: its stencil on the true state, plus its
+        seeded noise; the exposure meter takes it."""
+        veh, meter = self.vehicles[i], self.meters[i]
+        z = sensor_stencil(self.disc, veh.spec, x, y).apply(self.integrator.u)
+        noisy = self._noise.get(i)
+        if noisy is not None:
+            z += noisy[0] * float(noisy[1].standard_normal())
+        meter.update(t, z)
+        self._values[i] = z
 
     def measurements(self) -> Measurements:
         if self.external:
@@ -165,12 +171,7 @@ class Plant:
             if not meter.alive:
                 self._values[i] = np.nan
                 continue
-            z = sensor_stencil(self.disc, veh.spec, x, y).apply(self.integrator.u)
-            noisy = self._noise.get(i)
-            if noisy is not None:
-                z += noisy[0] * float(noisy[1].standard_normal())
-            meter.update(t, z)
-            self._values[i] = z
+            self._sample(i, x, y, t)
 
     def advance(self) -> None:
         """External vehicles: advance the true field from t_k to t_{k+1}; the new step's

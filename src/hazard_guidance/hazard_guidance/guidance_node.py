@@ -226,7 +226,8 @@ class GuidanceNode(ManagedNode):
             **self.topics,
             **{k: self.resolve_topic_name(rel(t)) for k, t in self.outputs.items()}})
         if self.stamped:
-            self.create_timer(0.5, self._check_gaps)
+            self.create_timer(0.5, partial(self.sensors.check_gaps, "guidance",
+                                           "its dose runs on at its last reading"))
         self.get_logger().info(
             f"guidance: {len(self.names)} sensor(s), policy {scenario.guidance.policy}, "
             f"intake {settings['intake']}, on "
@@ -283,20 +284,6 @@ class GuidanceNode(ManagedNode):
                 self.local[got.stamp_ns] = local[0]
             self._process(self.sync.add(key, got.stamp_ns, got))
 
-    def _check_gaps(self) -> None:
-        entered, left = self.readings.gaps(self._now_ns())
-        for name in entered:
-            self.get_logger().warning(
-                f"guidance: no reading on {self.topics[name]} for more than "
-                f"{self.readings.gap_ns / 1e9:g} s: its dose runs on at its last reading")
-        for name in left:
-            self.get_logger().info(f"guidance: readings on {self.topics[name]} again")
-        if entered or left:
-            self.reporter.report_gaps([f"{self.topics[n]}: no reading for > "
-                                       f"{self.readings.gap_ns / 1e9:g} s"
-                                       for n in sorted(self.readings.in_gap)])
-
-    # ---------------------------------------------------------------- safe commands
     def _now_ns(self) -> int:
         """The node clock (sim time with use_sim_time; 0 before the first /clock), int ns."""
         now: int = self.get_clock().now().nanoseconds

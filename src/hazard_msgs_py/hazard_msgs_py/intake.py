@@ -40,19 +40,18 @@ from typing import Any
 import numpy as np
 from sensor_msgs.msg import PointCloud2
 
-from hazard_msgs_py import codecs
 from hazard_msgs_py.codecs import Measurement
-from hazard_msgs_py.exceptions import CodecError
 from hazard_msgs_py.validate import (
     Expected,
     Reasons,
     Rejection,
     check_measurement,
+    decode_one_point,
     frame_problem,
     position_problem,
 )
 
-__all__ = ["LatestReadings", "SensorReadings", "StampedReading", "StampedReadings",
+__all__ = ["GapWatch", "LatestReadings", "SensorReadings", "StampedReading", "StampedReadings",
            "StepReadings", "check_stamped_measurement"]
 
 MAX_PER_SENSOR = 1000
@@ -89,18 +88,38 @@ def check_stamped_measurement(msg: PointCloud2, expected: Expected, sensor: str
     """A measurement message (the contract's one-point PointCloud2) from any source: one
     point in ``map`` inside the domain, a finite reading, any stamp (the window is the
     intake's). NaN is refused here: a stamped source without a reading sends nothing."""
-    if int(msg.height) * int(msg.width) != 1:
-        return Rejection(Reasons.SIZE, f"measurement has {int(msg.height)} x {int(msg.width)} "
-                                       "points, expected 1")
-    try:
-        m = codecs.decode_measurement(msg)
-    except CodecError as exc:
-        return Rejection(Reasons.MALFORMED, f"measurement: {exc}")
+    m = decode_one_point(msg)
+    if isinstance(m, Rejection):
+        return m
     if not math.isfinite(m.value):
         return Rejection(Reasons.NON_FINITE, f"reading {m.value!r} is not finite")
     return (frame_problem(m.frame_id, "measurement", sensor)
             or position_problem(m.x, m.y, expected, expected.edges.get(sensor, "interior"))
             or m)
+
+
+class GapWatch:
+    """Which sensors are in a gap: no accepted reading for more than ``gap_ns``. A sensor that
+    never read counts from ``since_ns`` (the intake's start; no gap before it)."""
+
+    def __init__(self, names: Sequence[str], gap_ns: int) -> None:
+        self.names, self.gap_ns = list(names), gap_ns
+        self.in_gap: set[str] = set()
+
+    def update(self, now_ns: int, last_seen: Sequence[int | None],
+               since_ns: int | None) -> tuple[list[str], list[str]]:
+        """(entered, left) since the last call, from each sensor's newest reading stamp."""
+        entered, left = [], []
+        for name, seen in zip(self.names, last_seen, strict=True):
+            ref = seen if seen is not None else since_ns
+            gap = ref is not None and now_ns - ref > self.gap_ns
+            if gap and name not in self.in_gap:
+                self.in_gap.add(name)
+                entered.append(name)
+            elif not gap and name in self.in_gap:
+                self.in_gap.discard(name)
+                left.append(name)
+        return entered, left
 
 
 class StampedReadings:
@@ -130,7 +149,7 @@ class StampedReadings:
         self._open: list[deque[StampedReading]] = [deque() for _ in self.names]
         self._held: list[StampedReading | None] = [None] * len(self.names)
         self._last_seen: list[int | None] = [None] * len(self.names)
-        self.in_gap: set[str] = set()
+        self._gaps = GapWatch(self.names, gap_ns)
 
     def start(self, now_ns: int, sim_time: bool) -> None:
         """Fix the origin (0 on sim time, ``now_ns`` floored to dt on wall time); the first
@@ -139,6 +158,8 @@ class StampedReadings:
             floor = max(now_ns, 0) - max(now_ns, 0) % self.dt_ns
             self.origin_ns = 0 if sim_time else floor
             self.closed_ns = floor - self.dt_ns
+            for i, box in enumerate(self._open):  # filed before the start, now stale
+                self._open[i] = deque(r for r in box if r.stamp_ns > self.closed_ns)
 
     def offer(self, sensor: str, m: Measurement, now_ns: int) -> Rejection | None:
         """File a checked measurement of ``sensor``; a Rejection for a stale or future one."""
@@ -204,17 +225,11 @@ class StampedReadings:
         """(sensors that entered a gap, sensors that left one) since the last call; the
         current gaps are :attr:`in_gap`. A sensor that never read is in a gap once the intake
         has run for ``gap`` s."""
-        entered, left = [], []
-        for name, seen in zip(self.names, self._last_seen, strict=True):
-            ref = seen if seen is not None else self.origin_ns
-            gap = ref is not None and now_ns - ref > self.gap_ns
-            if gap and name not in self.in_gap:
-                self.in_gap.add(name)
-                entered.append(name)
-            elif not gap and name in self.in_gap:
-                self.in_gap.discard(name)
-                left.append(name)
-        return entered, left
+        return self._gaps.update(now_ns, self._last_seen, self.origin_ns)
+
+    @property
+    def in_gap(self) -> set[str]:
+        return self._gaps.in_gap
 
     def last_reading(self, sensor: str) -> StampedReading | None:
         """The newest reading of ``sensor`` used in a closed step (held or not)."""
@@ -243,7 +258,7 @@ class LatestReadings:
         self._newest: list[StampedReading | None] = [None] * len(self.names)
         self.used_ns: int | None = None
         self._started_ns: int | None = None
-        self.in_gap: set[str] = set()
+        self._gaps = GapWatch(self.names, gap_ns)
 
     def offer(self, sensor: str, m: Measurement, now_ns: int) -> Rejection | None:
         i = self.index[sensor]
@@ -287,18 +302,13 @@ class LatestReadings:
 
     def gaps(self, now_ns: int) -> tuple[list[str], list[str]]:
         """(entered, left) gaps since the last call, as :meth:`StampedReadings.gaps`."""
-        entered, left = [], []
-        for name, newest, box in zip(self.names, self._newest, self._box, strict=True):
-            seen = box[-1].stamp_ns if box else (newest.stamp_ns if newest else None)
-            ref = seen if seen is not None else self._started_ns
-            gap = ref is not None and now_ns - ref > self.gap_ns
-            if gap and name not in self.in_gap:
-                self.in_gap.add(name)
-                entered.append(name)
-            elif not gap and name in self.in_gap:
-                self.in_gap.discard(name)
-                left.append(name)
-        return entered, left
+        seen = [box[-1].stamp_ns if box else (newest.stamp_ns if newest else None)
+                for newest, box in zip(self._newest, self._box, strict=True)]
+        return self._gaps.update(now_ns, seen, self._started_ns)
+
+    @property
+    def in_gap(self) -> set[str]:
+        return self._gaps.in_gap
 
 
 class SensorReadings:
@@ -339,6 +349,22 @@ class SensorReadings:
         for n in names:
             node.create_subscription(PointCloud2, Topics.relative(Topics.measurement(n)),
                                      partial(handler, n), profile, event_callbacks=quiet_sub())
+
+    def check_gaps(self, who: str, meaning: str) -> None:
+        """Stamped intake: log a sensor entering or leaving a gap (``meaning``: what the gap
+        does to the node) and put the current gaps in the node's status on /diagnostics."""
+        assert self._sink is not None
+        now: int = self._node.get_clock().now().nanoseconds
+        entered, left = self._sink.gaps(now)
+        gap_s = self._sink.gap_ns / 1e9
+        for name in entered:
+            self._node.get_logger().warning(f"{who}: no reading on {self.topics[name]} for more "
+                                            f"than {gap_s:g} s: {meaning}")
+        for name in left:
+            self._node.get_logger().info(f"{who}: readings on {self.topics[name]} again")
+        if entered or left:
+            self._reporter.report_gaps([f"{self.topics[n]}: no reading for > {gap_s:g} s"
+                                        for n in sorted(self._sink.in_gap)])
 
     def _on_grid_msg(self, name: str, msg: PointCloud2) -> None:
         operative = self._operative(name)

@@ -347,18 +347,26 @@ def _cloud_failure(msg: PointCloud2, exc: CodecError, what: str) -> Rejection:
                      f"{what}: {exc}")
 
 
+def decode_one_point(msg: PointCloud2) -> Measurement | Rejection:
+    """A measurement cloud decoded: exactly one point (size), a layout that decodes
+    (malformed)."""
+    if int(msg.height) * int(msg.width) != 1:
+        return Rejection(Reasons.SIZE, f"measurement has {int(msg.height)} x {int(msg.width)} "
+                                       "points, expected 1")
+    try:
+        return codecs.decode_measurement(msg)
+    except CodecError as exc:
+        return _cloud_failure(msg, exc, "measurement")
+
+
 def check_measurement(msg: PointCloud2, expected: Expected, sensor: str, window: Window,
                       operative: bool = True) -> Measurement | Rejection:
     """A ``/<sensor>/measurement``: one point in ``map`` inside the domain (on its edge for an
     edge sensor), a finite or NaN reading (finite only while ``operative``), stamp in
     ``window``."""
-    if int(msg.height) * int(msg.width) != 1:
-        return Rejection(Reasons.SIZE, f"measurement has {int(msg.height)} x {int(msg.width)} "
-                                       "points, expected 1")
-    try:
-        m = codecs.decode_measurement(msg)
-    except CodecError as exc:
-        return _cloud_failure(msg, exc, "measurement")
+    m = decode_one_point(msg)
+    if isinstance(m, Rejection):
+        return m
     return (frame_problem(m.frame_id, "measurement", sensor)
             or position_problem(m.x, m.y, expected, expected.edges.get(sensor, "interior"))
             or reading_problem(m.value, operative)

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Sequence
+from functools import partial
 
 import numpy as np
 from geometry_msgs.msg import Vector3Stamped
@@ -116,7 +117,8 @@ class ObserverNode(ManagedNode):
         if self.stamped:
             self.truth: dict[int, FieldData] = {}
             self.create_timer(scenario.time.dt, self._tick)  # on the node clock, sim or wall
-            self.create_timer(0.5, self._check_gaps)
+            self.create_timer(0.5, partial(self.sensors.check_gaps, "observer",
+                                           "the estimate runs on the model there"))
         else:
             self.waiting = WaitNotice(self, "observer", self.sync, {
                 **topics,
@@ -203,21 +205,6 @@ class ObserverNode(ManagedNode):
                 del self.truth[old]
             self._step(step.k, step.stamp_ns, step.positions, step.values, truth)
 
-    def _check_gaps(self) -> None:
-        if self.readings.origin_ns is None:
-            return
-        entered, left = self.readings.gaps(self._now_ns())
-        for name in entered:
-            self.get_logger().warning(
-                f"observer: no reading on {self.topics[name]} for more than "
-                f"{self.readings.gap_ns / 1e9:g} s (a gap: the estimate runs on the model "
-                "there)")
-        for name in left:
-            self.get_logger().info(f"observer: readings on {self.topics[name]} again")
-        if entered or left:
-            self.reporter.report_gaps([f"{self.topics[n]}: no reading for > "
-                                       f"{self.readings.gap_ns / 1e9:g} s"
-                                       for n in sorted(self.readings.in_gap)])
 
 
 def main(args: Sequence[str] | None = None) -> None:
