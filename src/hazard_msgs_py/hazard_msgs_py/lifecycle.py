@@ -113,10 +113,12 @@ class ManagedNode(LifecycleNode):
         self.config_error = None
         try:
             self.build()
-        except Exception as exc:  # a bad parameter: the transition fails, naming it
-            from hazard_msgs_py.runtime import ConfigError
+        except Exception as exc:  # a bad parameter, or a foreign publisher already there
+            # (the peer check in fail mode): the transition fails, naming it
+            from hazard_msgs_py.runtime import ConfigError, NodeFailedError
 
-            if not isinstance(exc, (ConfigError, ScenarioError, ParameterException)):
+            if not isinstance(exc, (ConfigError, NodeFailedError, ScenarioError,
+                                    ParameterException)):
                 raise
             self.config_error = exc
             if not self._autostarting:  # with autostart, run() prints it (exit 2)
