@@ -212,14 +212,15 @@ class PlantNode(ManagedNode):
         self.peers.poll()  # the graph as it starts: fail before the first step
         self.started = True
         self._progress = self._logged = time.monotonic()
-        if self.external:
-            self._epoch_ns = time.time_ns()
         if self.mode == "lockstep":
             self._watchdog = self.create_timer(min(0.1, self.wait_log_period),
                                                self._watch_peers)
+        else:  # step k is due at this moment + k dt / rate, however long step 0 takes
+            self._rebase()
+        if self.external:  # odom_time wall: step k is read at the same moment + k dt
+            self._epoch_ns = time.time_ns()
         self._publish()
         if self.mode == "realtime":
-            self._rebase()
             self._timer = self.create_timer(self.scenario.time.dt / self.rate, self._on_timer)
 
     def _rebase(self) -> None:
