@@ -103,3 +103,18 @@ def test_installed_params_file_is_the_paper_scenario_and_starts_the_plant(
     code = plant.wait(10.0)
     assert code == 0, f"plant exit {code} on SIGINT; stderr:\n{plant.stderr()}"
     assert "Traceback" not in plant.output()
+
+
+def test_native_writes_to_stdout_go_to_stderr_while_the_graph_runs(
+        capfd: pytest.CaptureFixture[str]) -> None:
+    import os
+
+    from hazard_bringup.cli import _native_stdout_to_stderr
+
+    print("before", flush=True)
+    with _native_stdout_to_stderr():
+        os.write(1, b"[RTPS_TRANSPORT_SHM Error] Failed init_port\n")  # what Fast DDS does
+    print("after", flush=True)
+    out, err = capfd.readouterr()
+    assert out == "before\nafter\n"
+    assert err == "[RTPS_TRANSPORT_SHM Error] Failed init_port\n"

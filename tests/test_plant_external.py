@@ -455,11 +455,13 @@ def test_hazard_run_external_starts_the_plant_without_vehicles_and_waits_for_the
     logs = tmp_path / "logs"
     done = subprocess.run([hazard_executable(), "run", "--vehicles", "external", "--policy",
                            "binary", "--duration", "0.2", "--domain-id", str(domain_id),
-                           "--log-dir", str(logs), "--stall-timeout", "7"],
+                           "--log-dir", str(logs), "--stall-timeout", "12"],
                           env=ros_env(domain_id), capture_output=True, text=True,
                           timeout=TIMEOUT)
     assert done.returncode == 1, done.stderr
-    assert "made no progress for 7 s" in done.stderr
+    # the plant says it waits 5 s after it is active; on a loaded machine the bring-up took
+    # more than 2 s of a 7 s stall timeout, so the line never came: 12 s leaves room
+    assert "made no progress for 12 s" in done.stderr
     plant_log = (logs / "binary" / "plant.log").read_text()
     assert "realtime, external vehicles (odometry in 'map', sim time" in plant_log
     assert ("plant: waiting for the vehicles (<sensor>/odom publishers), the guidance "

@@ -50,6 +50,7 @@ from hazard_core.errors import HazardCoreError
 from hazard_core.scenario import Scenario, load_scenario, scenario_from_dict
 from hazard_core.study import check_sampling, event_table, memory_budget, plot_problem, write_plot
 from hazard_msgs_py.names import Topics, validate_namespace
+from hazard_msgs_py.params import EXECUTORS
 
 GRAPH = ("graph", "hazard_bringup", "composed")
 """``--composed``: the three nodes in one process (hazard_bringup.composed)."""
@@ -90,6 +91,23 @@ def _on_stop_signal(signum: int, frame: FrameType | None) -> None:
     _stop_signal.append(signum)
     if not _deferring[0]:
         raise _stop_exception(signum)
+
+
+@contextlib.contextmanager
+def _native_stdout_to_stderr() -> Iterator[None]:
+    """While the graph runs, file descriptor 1 is stderr: Fast DDS logs its errors to the
+    process's stdout (on a loaded machine the monitor's participant printed
+    "[RTPS_TRANSPORT_SHM Error] Failed init_port" there, before the --json result), so stdout
+    carries the result alone."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 @contextlib.contextmanager
@@ -164,9 +182,22 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     remaps = ["-r", f"__ns:={ns}", *(["-r", f"{Topics.CLOCK}:={clock}"] if ns != "/" else [])]
     common = [*remaps, "-p", f"scenario:={path}"]
     bag = record_path(args, policy)
-    clock_listeners = 3 + (bag is not None)  # observer, guidance, monitor (+ recorder)
+    # Lockstep: the observer and the guidance take their time from the stamps of the inputs
+    # they wait for anyway (no /clock wake per step: issue 12); the cycle bounds how far the
+    # data run ahead of them. Realtime: from /clock, whose time lets a node that trails the
+    # data by more than max_steps_ahead still take them (and external vehicles run realtime).
+    inputs_time = args.mode == "lockstep"
+    sim_time = ["-p", f"use_sim_time:={'false' if inputs_time else 'true'}"]
+    # (the observer and the guidance on /clock,) the monitor (and the recorder)
+    clock_listeners = (1 if inputs_time else 3) + (bag is not None)
+    # Simulated vehicles: the readings of a step travel together on plant/readings (the
+    # per-sensor measurements too when recording: the bag keeps the contract's topics)
+    batch = args.readings == "batch" and args.vehicles == "simulated"
+    readings = ("both" if bag is not None else "batch") if batch else "per_sensor"
+    intake = ["-p", "intake:=batch"] if batch else []
     # a foreign publisher fails the run; the nodes wait unconfigured for our transitions
-    strict = [*common, "-p", "peer_check:=fail", "-p", "autostart:=false"]
+    strict = [*common, "-p", "peer_check:=fail", "-p", "autostart:=false",
+              "-p", f"executor:={args.executor}"]
     if args.max_memory is not None:  # the nodes check their own share against it
         strict += ["-p", f"max_memory:={memory_budget(args.max_memory)}"]
     # lockstep needs 2 steps of look-ahead (validate.LOCKSTEP_STEPS_AHEAD), realtime the default
@@ -174,12 +205,15 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     params = {
         "plant": [*strict, "-p", f"mode:={args.mode}", "-p", f"rate:={float(args.rate)}",
                   "-p", f"min_clock_subscribers:={clock_listeners}",
-                  "-p", f"vehicles:={args.vehicles}",
+                  "-p", f"vehicles:={args.vehicles}", "-p", f"readings:={readings}",
                   *(["-p", f"odom_time:={args.odom_time}"] if args.vehicles == "external"
                     else [])],
-        "observer": [*strict, *ahead, "-p", "use_sim_time:=true"],
-        # cmd_vel is volatile: with a recorder the first commands wait for it too
-        "guidance": [*strict, *ahead, "-p", "use_sim_time:=true",
+        "observer": [*strict, *ahead, *sim_time, *intake],
+        # cmd_vel is volatile: with a recorder the first commands wait for it too; simulated
+        # vehicles: the readings carry the poses the odometry would repeat
+        "guidance": [*strict, *ahead, *sim_time, *intake,
+                     *(["-p", "time_source:=inputs"] if inputs_time else []),
+                     *(["-p", "odometry:=false"] if args.vehicles == "simulated" else []),
                      "-p", f"min_command_subscribers:={1 + (bag is not None)}"],
     }
     nodes = list(NODES)
@@ -206,7 +240,7 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     log_dir = Path(args.log_dir) / policy if args.log_dir else workdir / policy
     graph = NodeGraph(params, env, log_dir, nodes)
     monitor = RunMonitor(scn, namespace=ns, clock_topic=clock,
-                         external=args.vehicles == "external")
+                         external=args.vehicles == "external", batch=batch)
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
     t0 = time.monotonic()
@@ -417,9 +451,16 @@ def main(argv: Sequence[str] | None = None) -> int:
                    "/NS/plant/field, /NS/<sensor>/cmd_vel, ... and its sim time /NS/clock; "
                    "statuses on /diagnostics are named NS/...), so several graphs can share "
                    "a domain and a partition (default: the root namespace)")
+    r.add_argument("--readings", choices=("batch", "per-sensor"), default="batch",
+                   help="simulated vehicles: the plant sends each step's readings to the "
+                   "observer and the guidance in one plant/readings message (default), or one "
+                   "<sensor>/measurement each (with --record both go out: the bag keeps the "
+                   "per-sensor topics)")
     r.add_argument("--composed", action="store_true",
                    help="run the plant, observer and guidance in one process on one executor "
                    "(hazard_bringup.composed; same results, shorter cycle), not three")
+    r.add_argument("--executor", choices=EXECUTORS, default="single",
+                   help="the rclpy executor of every node process (node parameter executor)")
     r.add_argument("--json", action="store_true", help="print the JSON of hazard_core.study")
     r.add_argument("--log-dir", help="keep the nodes' logs here")
     r.add_argument("--plot", metavar="FILE.svg", help="also write mass and L2 error plots")
@@ -498,8 +539,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     user_profile = os.environ.get(PROFILE_VAR)
     try:
         try:
-            domain, partition = isolate(args, workdir)
-            runs, timings = run_all(args, policies, scenarios, domain, workdir)
+            with _native_stdout_to_stderr():
+                domain, partition = isolate(args, workdir)
+                runs, timings = run_all(args, policies, scenarios, domain, workdir)
         except (RunFailedError, GraphError, isolation.IsolationError) as exc:
             keep_workdir = not args.log_dir  # it holds the nodes' logs the error names
             _say(f"hazard run: error: {exc}")

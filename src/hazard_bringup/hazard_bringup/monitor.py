@@ -1,6 +1,8 @@
 """The run monitor: a small node inside ``hazard run`` that records what the study reports.
 
 It listens to ``/diagnostics`` (mass, mode and located events of every sensor, each step),
+every sensor's reading (``<sensor>/measurement``, or the one ``/plant/readings`` a step when
+the graph batches them),
 ``/observer/l2_error`` and ``/clock``, and assembles the same run record as
 ``hazard_core.study`` (events, mass and L2 error sampled every 0.1 s). A run is complete when
 the diagnostics of the last step (t_end) have arrived.
@@ -122,7 +124,7 @@ def _same(a: float, b: float) -> bool:
 class RunMonitor(Node):
     def __init__(self, scenario: Scenario, sample_period: float = 0.1,
                  namespace: str = "/", clock_topic: str = Topics.CLOCK,
-                 external: bool = False) -> None:
+                 external: bool = False, batch: bool = False) -> None:
         # An internal listener: no parameter services, no QoS-event handlers (less work per
         # executor wake, which competes with the three nodes for the cores). It lives in the
         # run's namespace and follows the run's clock (``clock_topic``: /clock remapped).
@@ -147,7 +149,8 @@ class RunMonitor(Node):
         self.audit = MassAudit(scenario)
         self._diag_seen: dict[int, tuple[Any, ...]] = {}
         self._l2_seen: dict[int, tuple[float, float, float]] = {}
-        rules = peers.resolved(peers.inputs(peers.MONITOR, self.names, external=external),
+        rules = peers.resolved(peers.inputs(peers.MONITOR, self.names, external=external,
+                                            batch=batch),
                                lambda t: clock_topic if t == Topics.CLOCK
                                else self.resolve_topic_name(t))
         self.peers = peers.PeerCheck(rules, self.get_namespace())
@@ -157,9 +160,14 @@ class RunMonitor(Node):
                                  self._on_l2, qos.STREAM, event_callbacks=quiet_sub())
         self.create_subscription(Clock, clock_topic, self._on_clock, qos.CLOCK,
                                  event_callbacks=quiet_sub())
-        for n in self.names:
+        # the readings the observer and the guidance take: plant/readings with batch
+        for n in self.names if not batch else ():
             self.create_subscription(PointCloud2, Topics.relative(Topics.measurement(n)),
                                      partial(self._on_measurement, n), qos.LOCKSTEP,
+                                     event_callbacks=quiet_sub())
+        if batch:
+            self.create_subscription(PointCloud2, Topics.relative(Topics.PLANT_READINGS),
+                                     self._on_readings, qos.LOCKSTEP,
                                      event_callbacks=quiet_sub())
         self.check_peers()
         self.create_timer(peers.POLL_S, self.check_peers,
@@ -193,6 +201,20 @@ class RunMonitor(Node):
         except CodecError:
             self.bad += 1
             return
+        self._audit(sensor, m)
+
+    def _on_readings(self, msg: PointCloud2) -> None:
+        try:
+            got = codecs.decode_readings(msg)
+        except CodecError:
+            got = []
+        if len(got) != len(self.names):
+            self.bad += 1
+            return
+        for sensor, m in zip(self.names, got, strict=True):
+            self._audit(sensor, m)
+
+    def _audit(self, sensor: str, m: codecs.Measurement) -> None:
         if m.stamp_ns % self.dt_ns or not 0 <= m.stamp_ns <= self.end_ns:
             self.bad += 1
             return

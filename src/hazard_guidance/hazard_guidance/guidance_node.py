@@ -1,6 +1,7 @@
 """The guidance node: each sensor's accumulated mass, mode and velocity command.
 
-For each stamp t_k it waits for every ``/<sensor>/measurement`` and ``/observer/error``, runs
+For each stamp t_k it waits for every ``/<sensor>/measurement`` (``intake`` batch: the one
+``/plant/readings`` of the step) and ``/observer/error``, runs
 hazard_core.Guidance (mass of eq. (8), Table I or II, eqs. (10)-(14)) and publishes
 ``/<sensor>/cmd_vel`` stamped t_k for every sensor (zero for an inoperative one: its vehicle
 holds still, and the lockstep cycle still closes when every sensor is inoperative) and the
@@ -28,6 +29,11 @@ for step k); the commands of each cmd_vel are held, in order, until it has
 destroyed), and while the sensor's odometry (once it has come) or the estimate is older than
 ``input_timeout`` on the node clock (a steady 20 Hz check sends the zero, stamped now, as
 soon as an input goes stale, and warns once per episode naming the topic and its age).
+Two settings cut the per-step work of the graph (issue 12; hazard run sets the first in
+lockstep, the second for simulated vehicles):
+``time_source`` inputs makes that node clock the newest stamp taken in (a reading or an
+estimate), so /clock does not wake the node every step; ``odometry`` false takes no
+``<sensor>/odom`` (a simulated plant reads each sensor at the pose it publishes as odometry).
 
 With ``state_file`` set, the guidance writes its state (each sensor's mass, last reading, mode
 and events; hazard_core.Guidance.state) there after every step, and a guidance started on an
@@ -63,7 +69,7 @@ from hazard_core.covariance import ElementCovariance
 from hazard_core.guidance import Guidance
 from hazard_core.policy import Mode
 from hazard_core.scenario import Scenario
-from hazard_msgs_py import codecs, commands, peers, qos, validate
+from hazard_msgs_py import codecs, commands, peers, qos, validate, wire
 from hazard_msgs_py.codecs import CodecError, FieldData, Measurement, SensorHealth
 from hazard_msgs_py.intake import LatestReadings, SensorReadings
 from hazard_msgs_py.lifecycle import ManagedNode
@@ -146,6 +152,11 @@ class GuidanceNode(ManagedNode):
                               "error or variance (gain and weighted need the whole covariance:"
                               " python -m hazard_core.study runs them in-process)")
         self.stamped = str(settings["intake"]) == "stamped"
+        # time_source inputs: the node's time is the newest stamp it has taken in (_now_ns)
+        self.inputs_time = str(settings["time_source"]) == "inputs"
+        if self.inputs_time and self.get_parameter("use_sim_time").value:
+            raise ConfigError("parameter 'time_source' = 'inputs' needs parameter "
+                              "'use_sim_time' = false (the node would follow /clock too)")
         # the estimator's outputs this guidance needs, each a key of its sync
         self.outputs = {key: topic for key, topic, need in (
             (ERROR, Topics.OBSERVER_ERROR, self.core.needs_error),
@@ -178,12 +189,14 @@ class GuidanceNode(ManagedNode):
                                      qos.FIELDS, event_callbacks=quiet_sub())
         # each sensor's newest odometry: (stamp ns, x m, y m, yaw rad, child frame)
         self.odom: list[tuple[int, float, float, float, str] | None] = [None] * len(self.names)
-        for i, n in enumerate(self.names):
+        for i, n in enumerate(self.names) if settings["odometry"] else ():
             self.create_subscription(Odometry, rel(Topics.odom(n)), partial(self._on_odom, i),
                                      qos.ODOMETRY_IN, event_callbacks=quiet_sub())
         self.newest_error: int | None = None
         self.stale: list[str | None] = [None] * len(self.names)  # why, during an episode
-        self.held: list[deque[TwistStamped]] = [deque(maxlen=qos.COMMANDS.depth)
+        self._wire_cmd = wire.CmdVelWire()  # pre-serialized TwistStamped (hazard_msgs_py.wire)
+        # (stamp ns, serialized TwistStamped) of each held command
+        self.held: list[deque[tuple[int, bytes]]] = [deque(maxlen=qos.COMMANDS.depth)
                                                 for _ in self.names]
         self.released = [self.min_subscribers == 0] * len(self.names)
         self._held_logged = time.monotonic()
@@ -201,7 +214,8 @@ class GuidanceNode(ManagedNode):
         self.intake = validate.SyncIntake(self.sync, self.dt_ns, now, self.reporter.reject,
                                           max_ahead=int(settings["max_steps_ahead"]))
         sim_time = bool(self.get_parameter("use_sim_time").value)
-        rules = peers.inputs("guidance", self.names, sim_time)
+        batch = str(settings["intake"]) == "batch"  # the grid's readings in one message
+        rules = peers.inputs("guidance", self.names, sim_time, batch=batch)
         if self.stamped:  # readings may come from any source (a reading_adapter, a driver)
             rules = tuple(r for r in rules if Topics.sensor_of(r.topic) is None)
         self.peers = peers.PeerWatch(self, rules, str(settings["peer_check"]), self.reporter,
@@ -220,7 +234,8 @@ class GuidanceNode(ManagedNode):
             self, self.names, self.expected, self.intake, self.reporter,
             sink=self.readings if self.stamped else None,
             on_grid=None if self.stamped else self._on_measurement,
-            operative=lambda n: self.meters[n].alive)
+            operative=lambda n: self.meters[n].alive,
+            batch=batch)
         self.topics = self.sensors.topics
         self.waiting = WaitNotice(self, "guidance", self.sync, {
             **self.topics,
@@ -285,7 +300,11 @@ class GuidanceNode(ManagedNode):
             self._process(self.sync.add(key, got.stamp_ns, got))
 
     def _now_ns(self) -> int:
-        """The node clock (sim time with use_sim_time; 0 before the first /clock), int ns."""
+        """The node's time, int ns: with time_source inputs the newest stamp of an accepted
+        reading or estimate (0 before the first), else the node clock (sim time with
+        use_sim_time; 0 before the first /clock)."""
+        if self.inputs_time:
+            return max(self.newest_reading, self.newest_error or 0, 0)
         now: int = self.get_clock().now().nanoseconds
         return now
 
@@ -300,8 +319,9 @@ class GuidanceNode(ManagedNode):
                 f"{Frames.MAP!r} (the guidance takes odometry in the map frame)")
         else:
             got = validate.check_odom(msg, Frames.MAP, 2**62, 0)
-        if not isinstance(got, validate.Rejection) and now > 0 \
-                and got.stamp_ns > now + self.max_ahead_ns:
+        # before the first /clock (or input) the node's time is 0: odometry stamped beyond
+        # the look-ahead from there is future too (a race on start let one in)
+        if not isinstance(got, validate.Rejection) and got.stamp_ns > now + self.max_ahead_ns:
             got = validate.Rejection(validate.Reasons.FUTURE, (
                 f"odom stamp {got.stamp_ns / 1e9:.9g} s is more than max_steps_ahead = "
                 f"{self.max_ahead_ns // self.dt_ns} steps after the node's time "
@@ -359,12 +379,11 @@ class GuidanceNode(ManagedNode):
             count = pub.get_subscription_count()
             if count >= self.min_subscribers:
                 self.released[i] = True
-                newest = max(codecs.ns_from_stamp(m.header.stamp) for m in self.held[i]) \
-                    if self.held[i] else 0
+                newest = max(stamp for stamp, _ in self.held[i]) if self.held[i] else 0
                 dropped = 0
                 while self.held[i]:
-                    msg = self.held[i].popleft()
-                    age = newest - codecs.ns_from_stamp(msg.header.stamp)
+                    stamp, msg = self.held[i].popleft()
+                    age = newest - stamp
                     if self.input_timeout_ns > 0 and age > self.input_timeout_ns:
                         dropped += 1  # input_timeout older than the newest: never sent
                         continue
@@ -382,26 +401,26 @@ class GuidanceNode(ManagedNode):
             self.get_logger().info(f"guidance: holding commands until each cmd_vel has "
                                    f"{self.min_subscribers} subscriber(s): {'; '.join(waiting)}")
 
-    def _send(self, i: int, msg: TwistStamped) -> None:
+    def _send(self, i: int, msg: tuple[int, bytes]) -> None:
         """Publish on sensor i's cmd_vel, or hold it (in order) until the topic has
         min_command_subscribers subscribers."""
         if not self.released[i]:
             self.held[i].append(msg)
             self._release()
             return
-        self.pub_cmd[i].publish(msg)
+        self.pub_cmd[i].publish(msg[1])
 
-    def _encode(self, i: int, cmd: commands.VehicleCommand, stamp_ns: int) -> TwistStamped:
-        """The TwistStamped of ``cmd``: frame map, or the odometry's child frame (the body)."""
+    def _encode(self, i: int, cmd: commands.VehicleCommand, stamp_ns: int) -> tuple[int, bytes]:
+        """(stamp_ns, the serialized TwistStamped of ``cmd``): frame map, or the odometry's
+        child frame (the body)."""
         odom = self.odom[i]
         frame = Frames.MAP if cmd.frame == "map" else \
             (odom[4] if odom is not None else Frames.base_link(self.names[i]))
-        msg = codecs.encode_cmd_vel(cmd.linear_x, cmd.linear_y, stamp_ns, frame)
-        msg.twist.angular.z = cmd.angular_z
-        return msg
+        return stamp_ns, self._wire_cmd.encode(cmd.linear_x, cmd.linear_y, stamp_ns, frame,
+                                               cmd.angular_z)
 
     def _command(self, i: int, vx: float, vy: float, pos: Sequence[float], stamp_ns: int,
-                 now: int) -> TwistStamped:
+                 now: int) -> tuple[int, bytes]:
         """Sensor i's command for step ``stamp_ns``: the core's (vx, vy) through the pipeline
         (commands.CommandShaper.shape) at the newer of the step's measured position and the
         odometry, or the zero while its inputs are stale."""
@@ -428,7 +447,7 @@ class GuidanceNode(ManagedNode):
         now = max(self._now_ns(), 0)
         for i, pub in enumerate(self.pub_cmd):
             self.held[i].clear()
-            pub.publish(self._encode(i, self.shaper.zero(), now))
+            pub.publish(self._encode(i, self.shaper.zero(), now)[1])
         readers = sum(pub.get_subscription_count() for pub in self.pub_cmd)
         deadline = time.monotonic() + LAST_WORDS_S
         acked = all([pub.wait_for_all_acked(Duration(nanoseconds=max(

@@ -57,6 +57,7 @@ __all__ = [
     "decode_l2",
     "decode_measurement",
     "decode_odom",
+    "decode_readings",
     "decode_variance",
     "encode_clock",
     "encode_cmd_vel",
@@ -65,9 +66,11 @@ __all__ = [
     "encode_l2",
     "encode_measurement",
     "encode_odom",
+    "encode_readings",
     "encode_variance",
     "ns_from_seconds",
     "ns_from_stamp",
+    "readings_arrays",
     "seconds_from_ns",
     "stamp_from_ns",
 ]
@@ -517,6 +520,67 @@ def decode_measurement(msg: PointCloud2) -> Measurement:
         y=_finite(point["y"], "measurement y"),
         value=_reading(point["value"]),
     )
+
+
+def readings_arrays(positions: npt.ArrayLike, values: npt.ArrayLike
+                    ) -> tuple[FloatArray, FloatArray]:
+    """The checked (n, 2) positions and (n,) values of :func:`encode_readings`.
+
+    Raises:
+        CodecError: the shapes disagree or are empty, a position is not finite, or a value is
+            infinite.
+    """
+    pos = np.asarray(positions, dtype=float)
+    val = np.asarray(values, dtype=float)
+    n = val.shape[0] if val.ndim == 1 else -1
+    if n < 1 or pos.shape != (n, 2):
+        raise CodecError(f"readings need (n, 2) positions and (n,) values, n >= 1; got "
+                         f"{pos.shape} and {val.shape}")
+    if not np.isfinite(pos).all():
+        raise CodecError(f"reading position {pos[~np.isfinite(pos).all(axis=1)][0].tolist()} "
+                         "is not finite")
+    if np.isinf(val).any():
+        raise CodecError(f"measurement value must be finite or NaN (no reading), got "
+                         f"{val[np.isinf(val)][0]!r}")
+    return pos, val
+
+
+def encode_readings(positions: npt.ArrayLike, values: npt.ArrayLike, stamp_ns: int,
+                    frame_id: str = Frames.MAP) -> PointCloud2:
+    """Every sensor's reading of one step as one PointCloud2 (``/plant/readings``): height 1,
+    one point per sensor in the scenario's order, the layout of :func:`encode_measurement`.
+
+    Args:
+        positions: (n, 2) sensor positions, m (finite).
+        values: (n,) readings; NaN for "no reading" (then is_dense is False).
+
+    Raises:
+        CodecError: the shapes disagree or are empty, a position is not finite, a value is
+            infinite, or the stamp is invalid.
+    """
+    pos, val = readings_arrays(positions, values)
+    n = len(val)
+    points = np.zeros((1, n, 4), dtype="<f8")
+    points[0, :, :2] = pos
+    points[0, :, 3] = val
+    return _cloud(points, stamp_ns, frame_id, is_dense=not bool(np.isnan(val).any()))
+
+
+def decode_readings(msg: PointCloud2) -> list[Measurement]:
+    """Decode a ``/plant/readings`` cloud (:func:`encode_readings`): one Measurement per
+    point, in order, each stamped and framed as the message.
+
+    Raises:
+        CodecError: the layout is invalid (see :func:`decode_field`), the cloud is not one
+            row, a position is not finite, or a value is infinite.
+    """
+    pts = _points(msg)
+    if pts.shape[0] != 1:
+        raise CodecError(f"readings PointCloud2 must be one row, got height {pts.shape[0]}")
+    stamp, frame = ns_from_stamp(msg.header.stamp), str(msg.header.frame_id)
+    return [Measurement(stamp_ns=stamp, frame_id=frame, x=_finite(p["x"], "measurement x"),
+                        y=_finite(p["y"], "measurement y"), value=_reading(p["value"]))
+            for p in pts[0]]
 
 
 # ---------------------------------------------------------------------------------------------

@@ -46,7 +46,9 @@ from hazard_msgs_py.validate import (
     Reasons,
     Rejection,
     check_measurement,
+    check_reading,
     decode_one_point,
+    decode_readings,
     frame_problem,
     position_problem,
 )
@@ -320,6 +322,11 @@ class SensorReadings:
       node's :class:`~hazard_msgs_py.validate.SyncIntake` (flood gate, stamp window, duplicate)
       and :func:`~hazard_msgs_py.validate.check_measurement`; an accepted one goes to
       ``on_grid(sensor, measurement)`` (the node files it in its StampSync).
+    * ``batch`` (``on_grid`` and ``batch``): as grid, but every sensor's reading of a step
+      comes in one ``/plant/readings`` message (:func:`~hazard_msgs_py.validate.
+      decode_readings`: one wake and one decode per step instead of one per sensor, issue 12);
+      each point then passes the SyncIntake as its sensor's reading
+      (:func:`~hazard_msgs_py.validate.check_reading`), named ``/plant/readings (<sensor>)``.
     * ``stamped`` (``sink`` a :class:`StampedReadings` or :class:`LatestReadings`): readings
       from any source, on :data:`qos.READINGS`, through the flood gate and
       :func:`check_stamped_measurement`, then filed in ``sink`` at the node clock's time.
@@ -330,13 +337,16 @@ class SensorReadings:
     def __init__(self, node: Any, names: Sequence[str], expected: Expected, intake: Any,
                  reporter: Any, *, sink: StampedReadings | LatestReadings | None = None,
                  on_grid: Callable[[str, Measurement], None] | None = None,
-                 operative: Callable[[str], bool] = lambda _name: True) -> None:
+                 operative: Callable[[str], bool] = lambda _name: True,
+                 batch: bool = False) -> None:
         from hazard_msgs_py import qos
         from hazard_msgs_py.names import Topics
         from hazard_msgs_py.runtime import quiet_sub
 
         if (sink is None) == (on_grid is None):
             raise ValueError("SensorReadings needs a sink (stamped) or on_grid (grid)")
+        if batch and sink is not None:
+            raise ValueError("SensorReadings: batch readings are a grid intake (on_grid)")
         self._node, self._expected, self._intake = node, expected, intake
         self._reporter, self._sink, self._on_grid, self._operative = (reporter, sink, on_grid,
                                                                       operative)
@@ -344,6 +354,16 @@ class SensorReadings:
                        for n in names}
         """Each sensor's measurement topic as the node resolved it (for logs)."""
         self._contract = {n: Topics.measurement(n) for n in names}
+        if batch:
+            resolved = node.resolve_topic_name(Topics.relative(Topics.PLANT_READINGS))
+            self.topics = {n: f"{resolved} ({n})" for n in names}
+            self._contract = {n: f"{Topics.PLANT_READINGS} ({n})" for n in names}
+            self._names = list(names)
+            self._batch_topic = Topics.PLANT_READINGS
+            node.create_subscription(PointCloud2, Topics.relative(Topics.PLANT_READINGS),
+                                     self._on_batch_msg, qos.LOCKSTEP,
+                                     event_callbacks=quiet_sub())
+            return
         handler = self._on_grid_msg if sink is None else self._on_stamped_msg
         profile = qos.LOCKSTEP if sink is None else qos.READINGS
         for n in names:
@@ -372,6 +392,19 @@ class SensorReadings:
             msg, self._expected, name, w, operative))
         if got is not None and self._on_grid is not None:
             self._on_grid(name, got)
+
+    def _on_batch_msg(self, msg: PointCloud2) -> None:
+        topic = self._batch_topic
+        got = self._intake.flood.admit(topic) or decode_readings(msg, len(self._names))
+        if isinstance(got, Rejection):
+            self._reporter.reject(topic, got)
+            return
+        for name, m in zip(self._names, got, strict=True):
+            operative = self._operative(name)
+            accepted = self._intake.offer(self._contract[name], name, partial(
+                check_reading, m, self._expected, name, operative=operative))
+            if accepted is not None and self._on_grid is not None:
+                self._on_grid(name, accepted)
 
     def _on_stamped_msg(self, name: str, msg: PointCloud2) -> None:
         topic = self.topics[name]

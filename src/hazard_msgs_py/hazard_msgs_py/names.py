@@ -91,6 +91,11 @@ class Topics:
     """Simulated time published by the plant (``rosgraph_msgs/msg/Clock``)."""
     PLANT_FIELD: Final = "/plant/field"
     """True field u(t_k) on the grid (``sensor_msgs/msg/PointCloud2``, organized)."""
+    PLANT_READINGS: Final = "/plant/readings"
+    """Every sensor's reading of step k in one message (``sensor_msgs/msg/PointCloud2``, one
+    point per sensor in the scenario's order, the layout of ``<sensor>/measurement``): the
+    lockstep path of a plant with ``readings`` batch or both (hazard run), which its observer
+    and guidance take with ``intake`` batch. The per-sensor topics stay the contract."""
     OBSERVER_ESTIMATE: Final = "/observer/estimate"
     """Estimated field u_hat(t_k) (``sensor_msgs/msg/PointCloud2``, organized)."""
     OBSERVER_ERROR: Final = "/observer/error"
@@ -154,7 +159,7 @@ class Topics:
         parts = name.split("/")
         for i in range(1, len(parts)):
             tail = "/" + "/".join(parts[i:])
-            if tail in _FIXED_TYPES or Topics.sensor_of(tail):
+            if tail in _FIXED_TYPES or tail == Topics.PLANT_READINGS or Topics.sensor_of(tail):
                 return tail
         return None
 
@@ -167,17 +172,22 @@ class Topics:
             return None
         if base in _FIXED_TYPES:
             return _FIXED_TYPES[base]
+        if base == Topics.PLANT_READINGS:
+            return MsgTypes.MEASUREMENT
         per_sensor = Topics.sensor_of(base)
         return _SENSOR_TYPES[per_sensor[1]] if per_sensor else None
 
     @staticmethod
-    def graph(sensors: Sequence[str], variance: bool = False) -> dict[str, str]:
+    def graph(sensors: Sequence[str], variance: bool = False,
+              batch: bool = False) -> dict[str, str]:
         """Every topic of the graph with these sensors -> its type (``pkg/msg/Type``): what a
         recorder of a whole run subscribes to (``observer/variance`` with ``variance``, when
-        the estimator tracks a covariance)."""
+        the estimator tracks a covariance; ``plant/readings`` with ``batch``)."""
         out = dict(_FIXED_TYPES)
         if not variance:
             del out[Topics.OBSERVER_VARIANCE]
+        if batch:
+            out[Topics.PLANT_READINGS] = MsgTypes.MEASUREMENT
         for s in sensors:
             for kind in (Topics.measurement(s), Topics.odom(s), Topics.cmd_vel(s)):
                 out[kind] = _SENSOR_TYPES[kind.rsplit("/", 1)[1]]

@@ -92,13 +92,20 @@ MAX_MEMORY_SPEC = Spec("max_memory", "Refuse to start when this node's estimated
 PEER_CHECK_SPEC = Spec("peer_check", "Publishers of the inputs other than the graph's own "
                        "nodes (or the bag player): fail (exit 1 naming them; hazard run), warn "
                        "(an error on /diagnostics and in the log) or off")
+EXECUTORS = ("single", "events")
+"""The rclpy executors a node process can spin on (``executor``)."""
+EXECUTOR_SPEC = Spec("executor", "The executor this node's process spins on: single (rclpy's "
+                     "SingleThreadedExecutor) or events (rclpy.experimental.EventsExecutor, "
+                     "less CPU a message); nodes composed in one process must agree (hazard "
+                     "run passes its --executor)")
 LOOK_AHEAD_SPEC = Spec("max_steps_ahead", "An input stamped more than this many steps after "
                        "the node's time is rejected as future (hazard run's lockstep: 2)", "",
                        1, 100000)
 INTAKE_SPECS = (
     Spec("intake", "grid (the plant's readings, stamped k dt and paired by stamp: the lockstep "
-         "and realtime graphs) or stamped (readings at any stamp from any source; the node "
-         "steps on its own clock: hazard_msgs_py.intake)"),
+         "and realtime graphs), batch (as grid, all of a step's readings in one /plant/readings"
+         " message: a plant with readings batch or both; hazard run) or stamped (readings at "
+         "any stamp from any source; the node steps on its own clock: hazard_msgs_py.intake)"),
     Spec("max_latency", "Stamped intake: a step is closed this long after its time; a "
          "reading that comes later is dropped as stale", "s", 0.0, 60.0),
     Spec("reading_gap", "Stamped intake: no reading from a sensor for this long is a gap, "
@@ -121,6 +128,10 @@ NODE_SPECS: dict[str, tuple[Spec, ...]] = {
              "long (0: wait for ever)", "s", 0.0, math.inf),
         Spec("wait_log_period", "Lockstep: while a command is missing, say so this often", "s",
              0.0, math.inf),
+        Spec("readings", "per_sensor (each <sensor>/measurement: the contract), batch (one "
+             "/plant/readings per step, every sensor's reading: the lockstep path of hazard "
+             "run, one message instead of one per sensor) or both; batch and both need "
+             "simulated vehicles"),
         Spec("vehicles", "simulated (the plant moves the sensors by cmd_vel) or external (each "
              "vehicle publishes its own <sensor>/odom and the plant reads the field at the pose "
              "interpolated to each step; mode realtime only)"),
@@ -138,8 +149,10 @@ NODE_SPECS: dict[str, tuple[Spec, ...]] = {
              "plant's present by more than this is rejected as future", "s", 0.0, math.inf),
         PEER_CHECK_SPEC,
         MAX_MEMORY_SPEC,
+        EXECUTOR_SPEC,
     ),
-    "observer": (PEER_CHECK_SPEC, LOOK_AHEAD_SPEC, MAX_MEMORY_SPEC, *INTAKE_SPECS,
+    "observer": (PEER_CHECK_SPEC, LOOK_AHEAD_SPEC, MAX_MEMORY_SPEC, EXECUTOR_SPEC,
+                 *INTAKE_SPECS,
                  Spec("reading_hold", "Stamped intake, Luenberger observer: a reading is "
                       "injected for at most this long after its stamp (a Kalman filter takes "
                       "each reading once)", "s", 0.0, 60.0)),
@@ -147,6 +160,7 @@ NODE_SPECS: dict[str, tuple[Spec, ...]] = {
         PEER_CHECK_SPEC,
         LOOK_AHEAD_SPEC,
         MAX_MEMORY_SPEC,
+        EXECUTOR_SPEC,
         *INTAKE_SPECS,
         Spec("state_file", "Keep each sensor's mass and mode here after every step and resume "
              "from it on start ('': none)"),
@@ -172,6 +186,15 @@ NODE_SPECS: dict[str, tuple[Spec, ...]] = {
              "has come) or the estimate is older than this on the node clock (0: off; else "
              "more than time.dt and than the odometry period; the default is two steps "
              "where time.dt >= 1 s)", "s", 0.0, math.inf),
+        Spec("time_source", "The node's time for the input_timeout and look-ahead checks: "
+             "clock (the node clock: /clock with use_sim_time, else system time) or inputs "
+             "(the newest stamp of its accepted readings and estimates: no /clock wake per "
+             "step; needs intake grid or batch and use_sim_time false; hazard run's lockstep, "
+             "where the cycle bounds how far the inputs run ahead)"),
+        Spec("odometry", "Subscribe to each <sensor>/odom (true), or take each vehicle's "
+             "position from its readings alone (false: a simulated plant reads at the pose it "
+             "publishes; needs command_frame map and vehicle_kind holonomic; hazard run with "
+             "simulated vehicles)"),
         Spec("min_command_subscribers", "Hold the commands of each cmd_vel, in order, until it "
              "has this many subscribers (cmd_vel is volatile: hazard run --record: 2, the plant "
              "and the recorder)", "", 0, 1000),
@@ -182,17 +205,20 @@ NODE_DEFAULTS: dict[str, dict[str, Any]] = {
               "min_clock_subscribers": 0, "peer_timeout": 0.0, "wait_log_period": 5.0,
               "vehicles": "simulated", "odom_frame": "map", "odom_offset": [0.0, 0.0, 0.0],
               "odom_timeout": 0.5, "odom_time": "sim", "odom_future_tolerance": 0.05,
-              "peer_check": "warn", "max_memory": 0},
+              "peer_check": "warn", "max_memory": 0, "executor": "single",
+              "readings": "per_sensor"},
     "observer": {"peer_check": "warn", "max_steps_ahead": 100, "max_memory": 0,
+                 "executor": "single",
                  "intake": "grid", "max_latency": 0.2, "reading_gap": 2.0,
                  "future_tolerance": 0.05, "reading_hold": 0.25},
     "guidance": {"peer_check": "warn", "max_steps_ahead": 100, "max_memory": 0,
+                 "executor": "single",
                  "intake": "grid", "max_latency": 0.2, "reading_gap": 2.0,
                  "future_tolerance": 0.05,
                  "state_file": "", "command_frame": "map", "vehicle_kind": "holonomic",
                  "unicycle_k_v": 1.0, "unicycle_k_w": 2.0, "unicycle_w_max": 1.5,
                  "geofence": [], "stopping_time": 0.0, "input_timeout": 1.0,
-                 "min_command_subscribers": 1},
+                 "min_command_subscribers": 1, "time_source": "clock", "odometry": True},
 }
 CHOICES: dict[str, tuple[str, ...]] = {"mode": ("lockstep", "realtime"),
                                        "peer_check": ("fail", "warn", "off"),
@@ -200,7 +226,10 @@ CHOICES: dict[str, tuple[str, ...]] = {"mode": ("lockstep", "realtime"),
                                        "odom_time": ("sim", "wall"),
                                        "command_frame": COMMAND_FRAMES,
                                        "vehicle_kind": VEHICLE_KINDS,
-                                       "intake": ("grid", "stamped")}
+                                       "intake": ("grid", "batch", "stamped"),
+                                       "readings": ("per_sensor", "batch", "both"),
+                                       "time_source": ("clock", "inputs"),
+                                       "executor": EXECUTORS}
 ZERO_ALLOWED = frozenset({"peer_timeout", "odom_timeout", "odom_future_tolerance",
                           "input_timeout", "max_latency", "future_tolerance", "reading_hold",
                           "stopping_time"})
@@ -218,6 +247,19 @@ def spec_for(name: str, node: str) -> Spec | None:
                 continue
             return s
     return None
+
+
+def executor_choice(overrides: Mapping[str, Any]) -> str:
+    """The ``executor`` a node's overrides ask for (default single). Raises ParameterError.
+
+    A process picks its executor before any node is configured (``hazard run`` configures
+    them over the lifecycle services, which the executor serves), so this reads the
+    overrides alone; :func:`resolve` checks the same value again at configure."""
+    value = _plain(overrides.get("executor", "single"))
+    if value not in EXECUTORS:
+        raise ParameterError(f"parameter 'executor' = {value!r}: allowed "
+                             + ", ".join(EXECUTORS))
+    return str(value)
 
 
 def _plain(value: Any) -> Any:
@@ -296,6 +338,8 @@ def _check_combination(node: str, settings: Mapping[str, Any],
     vehicles (it would have no effect), external vehicles without mode realtime (lockstep
     steps on the commands of simulated vehicles), wall-clock odometry without rate 1 (its
     stamps are mapped onto step times by a fixed offset)."""
+    if node == "guidance":
+        _check_guidance_inputs(settings)
     if node != "plant":
         return
     vehicles = settings["vehicles"]
@@ -307,6 +351,10 @@ def _check_combination(node: str, settings: Mapping[str, Any],
                              f"{'simulated' if vehicles == 'external' else 'external'!r}")
     if vehicles != "external":
         return
+    if settings["readings"] != "per_sensor":
+        raise ParameterError(f"parameter 'readings' = {settings['readings']!r} needs parameter "
+                             "'vehicles' = 'simulated' (external vehicles' readings come each "
+                             "at its own pose, some withheld): allowed per_sensor")
     if settings["mode"] != "realtime":
         raise ParameterError(f"parameter 'vehicles' = 'external' needs parameter 'mode' = "
                              f"'realtime', got 'mode' = {settings['mode']!r} (lockstep steps "
@@ -315,6 +363,21 @@ def _check_combination(node: str, settings: Mapping[str, Any],
         raise ParameterError(f"parameter 'odom_time' = 'wall' needs parameter 'rate' = 1.0, got "
                              f"'rate' = {settings['rate']!r} (wall-clock odometry stamps map onto "
                              "step times one to one)")
+
+
+def _check_guidance_inputs(settings: Mapping[str, Any]) -> None:
+    """time_source inputs needs the grid intake (the stamped intake steps on the node clock);
+    odometry false needs commands that need no heading (map frame, holonomic)."""
+    if settings["time_source"] == "inputs" and settings["intake"] == "stamped":
+        raise ParameterError("parameter 'time_source' = 'inputs' needs parameter 'intake' = "
+                             "'grid' or 'batch', got 'intake' = 'stamped' (the stamped intake "
+                             "steps on the node clock)")
+    if not settings["odometry"]:
+        for key, want in (("command_frame", "map"), ("vehicle_kind", "holonomic")):
+            if settings[key] != want:
+                raise ParameterError(f"parameter 'odometry' = false needs parameter '{key}' = "
+                                     f"{want!r}, got {settings[key]!r} (it needs the "
+                                     "odometry's heading)")
 
 
 def _check_commands(node: str, scenario: Scenario, settings: dict[str, Any],
@@ -345,6 +408,10 @@ def _check_setting(node: str, key: str, value: Any) -> Any:
             raise ParameterError(f"parameter '{key}' = {value!r}: allowed [] (the domain) or "
                                  "[xmin, ymin, xmax, ymax] (m)")
         return [float(v) for v in value]
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ParameterError(f"parameter '{key}' = {value!r}: allowed true, false")
+        return value
     if key == "odom_offset":
         if not isinstance(value, list):
             raise ParameterError(f"parameter '{key}' = {value!r}: allowed [dx, dy, dyaw], three "

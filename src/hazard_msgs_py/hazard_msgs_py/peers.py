@@ -131,11 +131,13 @@ class PeerProblem:
                 " one source only (a replay into a live graph?)")
 
 
-def graph_publishers(sensors: Sequence[str],
-                     external: bool = False) -> dict[str, tuple[str, ...]]:
+def graph_publishers(sensors: Sequence[str], external: bool = False,
+                     batch: bool = False) -> dict[str, tuple[str, ...]]:
     """Every topic of the graph with these sensors -> the node(s) that publish it;
-    ``external``: the vehicles publish their own odometry (:data:`ANY`)."""
+    ``external``: the vehicles publish their own odometry (:data:`ANY`); ``batch``: the plant
+    publishes ``plant/readings`` too."""
     out: dict[str, tuple[str, ...]] = {
+        **({Topics.PLANT_READINGS: (PLANT,)} if batch else {}),
         Topics.CLOCK: (PLANT,), Topics.PLANT_FIELD: (PLANT,),
         Topics.OBSERVER_ESTIMATE: (OBSERVER,), Topics.OBSERVER_ERROR: (OBSERVER,),
         Topics.OBSERVER_L2_ERROR: (OBSERVER,), Topics.OBSERVER_VARIANCE: (OBSERVER,),
@@ -149,26 +151,29 @@ def graph_publishers(sensors: Sequence[str],
 
 
 def inputs(node: str, sensors: Sequence[str], sim_time: bool = True,
-           external: bool = False) -> tuple[Rule, ...]:
+           external: bool = False, batch: bool = False) -> tuple[Rule, ...]:
     """The rules of ``node``'s input topics (``plant``, ``observer``, ``guidance``, or
     ``monitor``: every topic of the graph, without the player's stand-in).
 
     ``sim_time``: the node follows ``/clock`` (use_sim_time), so /clock is an input.
     ``external``: external vehicles (the plant's ``vehicles: external``): the plant's inputs
     are every ``<sensor>/odom`` instead of cmd_vel, and any one publisher may send each.
+    ``batch``: the readings come on ``plant/readings`` (``intake`` batch; the monitor checks
+    it too) instead of every ``<sensor>/measurement``.
 
     Raises:
         ValueError: an unknown ``node``.
     """
-    pubs = graph_publishers(sensors, external)
+    pubs = graph_publishers(sensors, external, batch)
     if node == MONITOR:
         return tuple(Rule(t, src, shared=t == Topics.DIAGNOSTICS) for t, src in pubs.items())
+    readings = [Topics.PLANT_READINGS] if batch else [*map(Topics.measurement, sensors)]
     if node == PLANT:
         topics = [(Topics.odom if external else Topics.cmd_vel)(s) for s in sensors]
     elif node == OBSERVER:
-        topics = [*map(Topics.measurement, sensors), Topics.PLANT_FIELD]
+        topics = [*readings, Topics.PLANT_FIELD]
     elif node == GUIDANCE:
-        topics = [*map(Topics.measurement, sensors), Topics.OBSERVER_ERROR]
+        topics = [*readings, Topics.OBSERVER_ERROR]
     else:
         raise ValueError(f"unknown node {node!r}: allowed {PLANT}, {OBSERVER}, {GUIDANCE}, "
                          f"{MONITOR}")

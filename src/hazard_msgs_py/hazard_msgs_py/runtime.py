@@ -43,10 +43,11 @@ from rclpy.clock import Clock, ROSClock
 from rclpy.clock_type import ClockType
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 from rclpy.utilities import ok, try_shutdown
 
 from hazard_core.errors import HazardCoreError, ScenarioError
@@ -56,7 +57,14 @@ from hazard_msgs_py.exceptions import HazardMsgsError
 from hazard_msgs_py.lifecycle import ManagedNode
 from hazard_msgs_py.names import Topics, status_prefix
 from hazard_msgs_py.node_status import RejectionCounter
-from hazard_msgs_py.params import ParameterError, node_parameters, resolve, spec_for
+from hazard_msgs_py.params import (
+    EXECUTORS,
+    ParameterError,
+    executor_choice,
+    node_parameters,
+    resolve,
+    spec_for,
+)
 from hazard_msgs_py.validate import Rejection
 
 EXIT_CONFIG = 2
@@ -328,6 +336,62 @@ def _sigint_deferred() -> Iterator[None]:
         signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
 
 
+def executor_kind(nodes: Sequence[Node]) -> str:
+    """The executor the nodes of one process ask for by their parameter ``executor``
+    (:data:`hazard_msgs_py.params.EXECUTORS`; default single), read from their overrides
+    before any is configured. Raises ConfigError for a bad value or nodes that disagree."""
+    kinds: dict[str, str] = {}
+    for node in nodes:
+        overrides = {n: p.value for n, p in node._parameter_overrides.items()}
+        try:
+            kinds[node.get_name()] = executor_choice(overrides)
+        except ParameterError as exc:
+            raise ConfigError(str(exc)) from None
+    if len(set(kinds.values())) > 1:
+        raise ConfigError("parameter 'executor' differs between the nodes of one process ("
+                          + ", ".join(f"{n}: {k!r}" for n, k in kinds.items())
+                          + "): allowed one of " + ", ".join(EXECUTORS) + " for all")
+    return next(iter(kinds.values()), "single")
+
+
+def make_executor(kind: str) -> Executor:
+    """A new executor of ``kind`` (single or events) on the default context."""
+    if kind == "events":
+        from rclpy.experimental.events_executor import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
+SPIN_SLICE_S = 1.0
+"""The events executor spins in slices this long (wall s): see :func:`spin`."""
+
+
+def spin(executor: Executor) -> None:
+    """``executor.spin()``, for the events executor in bounded slices.
+
+    rclpy 7.1.5's (the ros-jazzy-rclpy 7.1.6 wheel) ``EventsExecutor.spin()`` (and
+    ``spin_once()`` without a timeout) never
+    runs a callback: ``EventsQueue::Run()`` is ``RunUntil(steady_clock::time_point::max())``
+    (rclpy/src/rclpy/events_executor/events_queue.cpp), and the ``condition_variable::
+    wait_until`` on that deadline does not block in the PyPI wheel (most likely its
+    libstdc++ waits on the system clock, ``max - now`` overflows there, and as the steady
+    clock is still before ``max`` it reports no timeout; a local g++ build of the same wait
+    blocks): ``RunUntil`` spins at 100 % CPU, and no timer,
+    message, service request or shutdown wake is ever run (measured: an idle node takes
+    2.0 s CPU in 2 s, a 50 ms timer fires 0 times, try_shutdown blocks; so the plant never
+    answered configure). With a finite deadline the queue waits properly, so this runs
+    ``spin_until_future_complete`` on a future that never completes, one slice at a time
+    (a new future each time: a done callback is added to it per call). Raises
+    ExternalShutdownException once the context is shut down, as ``spin()`` does."""
+    if isinstance(executor, SingleThreadedExecutor):
+        executor.spin()
+        return
+    while True:  # the events executor raises ExternalShutdownException when shut down
+        executor.spin_until_future_complete(Future(),  # type: ignore[no-untyped-call]
+                                            timeout_sec=SPIN_SLICE_S)
+
+
 def run(factory: Callable[[], Node | list[Node]], name: str,
         args: Sequence[str] | None = None, last_words: bool = False) -> int:
     """Jazzy main(): returns the process exit code (0, or 2 on a configuration error).
@@ -339,7 +403,9 @@ def run(factory: Callable[[], Node | list[Node]], name: str,
     before it goes (the guidance's zero commands); on SIGINT, SIGTERM or a failure it is
     called while the context is still up, then the node is destroyed. rclpy's own signal
     handlers are then not installed (:data:`_own_signals`), and a steady timer
-    (:data:`WAKE_PERIOD_S`) lets a stop signal end the spin within that period."""
+    (:data:`WAKE_PERIOD_S`) lets a stop signal end the spin within that period.
+
+    The executor is the nodes' parameter ``executor`` (:func:`executor_kind`, :func:`spin`)."""
     argv = list(args) if args is not None else sys.argv
     for flag, path in itertools.pairwise(argv):
         if flag == "--params-file":  # rcl would print its own multi-line error first
@@ -374,15 +440,15 @@ def run(factory: Callable[[], Node | list[Node]], name: str,
         _own_signals[0] = last_words
         if _interrupted.is_set():  # a SIGTERM just before: it did not raise
             raise KeyboardInterrupt
-        # A SIGINT inside Executor.__init__ leaves a half-built executor whose __del__ prints
-        # a traceback; build it with SIGINT held back (delivered right after), before the
-        # node logs that it has started.
-        with _sigint_deferred():
-            executor = SingleThreadedExecutor()
         try:
             made = factory()  # one node, or several composed in this process
-            for node in made if isinstance(made, list) else [made]:
-                nodes.append(node)
+            nodes.extend(made if isinstance(made, list) else [made])
+            kind = executor_kind(nodes)
+            # A SIGINT inside Executor.__init__ leaves a half-built executor whose __del__
+            # prints a traceback; build it with SIGINT held back (delivered right after).
+            with _sigint_deferred():
+                executor = make_executor(kind)
+            for node in nodes:
                 if isinstance(node, ManagedNode):
                     node.start()  # autostart: configure (exit 2 on a bad parameter), activate
         except ParameterException as exc:  # rclpy's own checks (use_sim_time:=5, ...)
@@ -392,7 +458,7 @@ def run(factory: Callable[[], Node | list[Node]], name: str,
         if last_words:
             nodes[0].create_timer(WAKE_PERIOD_S, lambda: None,
                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
-        executor.spin()
+        spin(executor)
     except (ConfigError, ScenarioError) as exc:
         print(f"{name}: error: {exc}", file=sys.stderr)
         code = EXIT_CONFIG

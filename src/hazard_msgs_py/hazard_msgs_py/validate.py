@@ -65,6 +65,8 @@ __all__ = [
     "check_in_window",
     "check_measurement",
     "check_odom",
+    "check_reading",
+    "decode_readings",
     "duplicate",
     "frame_problem",
     "grid_problem",
@@ -367,6 +369,26 @@ def check_measurement(msg: PointCloud2, expected: Expected, sensor: str, window:
     m = decode_one_point(msg)
     if isinstance(m, Rejection):
         return m
+    return check_reading(m, expected, sensor, window, operative)
+
+
+def decode_readings(msg: PointCloud2, sensors: int) -> list[Measurement] | Rejection:
+    """A ``/plant/readings`` cloud decoded: one row of ``sensors`` points (size), a layout
+    that decodes (malformed); each point is then checked as its sensor's measurement
+    (:func:`check_reading`)."""
+    if int(msg.height) != 1 or int(msg.width) != sensors:
+        return Rejection(Reasons.SIZE, f"readings have {int(msg.height)} x {int(msg.width)} "
+                                       f"points, expected 1 x {sensors} (one per sensor)")
+    try:
+        return codecs.decode_readings(msg)
+    except CodecError as exc:
+        return _cloud_failure(msg, exc, "readings")
+
+
+def check_reading(m: Measurement, expected: Expected, sensor: str, window: Window,
+                  operative: bool = True) -> Measurement | Rejection:
+    """A decoded reading of ``sensor``, alone (:func:`check_measurement`) or in a batch:
+    frame, position, value and stamp as :func:`check_measurement` says."""
     return (frame_problem(m.frame_id, "measurement", sensor)
             or position_problem(m.x, m.y, expected, expected.edges.get(sensor, "interior"))
             or reading_problem(m.value, operative)

@@ -1,11 +1,14 @@
 """The observer node: the Galerkin estimator fed by every sensor's measurement.
 
-Two intakes (setting ``intake``):
+Three intakes (setting ``intake``):
 
 * ``grid`` (default; the plant's graph, lockstep or realtime): for each stamp t_k it waits for
   every ``<sensor>/measurement`` and the true ``plant/field`` (the simulation's ground truth,
   used only to form the error), brings the estimate to t_k (hazard_core.Observer) and publishes
   ``observer/estimate``, ``observer/error`` and ``observer/l2_error`` stamped t_k.
+* ``batch`` (hazard run): as grid, with every sensor's reading of t_k in one
+  ``plant/readings`` message (the plant's ``readings`` batch or both): one wake per step
+  instead of one per sensor.
 * ``stamped`` (real sensors, no plant needed): readings come at any rate and stamp from any
   source (the measurement message carries the pose at its stamp); the node steps on its own
   clock, sim or wall, at dt, and closes step k ``max_latency`` after t_k, injecting each
@@ -40,7 +43,7 @@ from sensor_msgs.msg import PointCloud2
 
 from hazard_core.covariance import local_covariance
 from hazard_core.observer import Observer
-from hazard_msgs_py import codecs, peers, qos, validate
+from hazard_msgs_py import codecs, peers, qos, validate, wire
 from hazard_msgs_py.codecs import FieldData, Measurement
 from hazard_msgs_py.intake import SensorReadings, StampedReadings
 from hazard_msgs_py.lifecycle import ManagedNode
@@ -86,6 +89,10 @@ class ObserverNode(ManagedNode):
                                               qos.FIELDS, event_callbacks=quiet_pub())
                         if self.core.covariance() is not None or self.core.kind == "kalman"
                         else None)
+        # the per-step messages pre-serialized (hazard_msgs_py.wire), static parts built once
+        self._wire_field = wire.FieldWire(self.mesh.x_nodes, self.mesh.y_nodes)
+        self._wire_var = wire.VarianceWire(self.mesh.x_nodes, self.mesh.y_nodes)
+        self._wire_l2 = wire.L2Wire()
         self.create_subscription(PointCloud2, rel(Topics.PLANT_FIELD),
                                  self._on_truth if self.stamped else self._on_field,
                                  qos.FIELDS, event_callbacks=quiet_sub())
@@ -97,7 +104,8 @@ class ObserverNode(ManagedNode):
                                           self.reporter.reject,
                                           max_ahead=int(settings["max_steps_ahead"]))
         sim_time = bool(self.get_parameter("use_sim_time").value)
-        rules = peers.inputs("observer", self.names, sim_time)
+        batch = str(settings["intake"]) == "batch"  # the grid's readings in one message
+        rules = peers.inputs("observer", self.names, sim_time, batch=batch)
         if self.stamped:  # readings may come from any source; the truth only from a plant
             rules = tuple(r for r in rules if Topics.sensor_of(r.topic) is None)
         self.peers = peers.PeerWatch(self, rules, str(settings["peer_check"]), self.reporter,
@@ -112,7 +120,8 @@ class ObserverNode(ManagedNode):
             self, self.names, self.expected, self.intake, self.reporter,
             sink=self.readings if self.stamped else None,
             on_grid=None if self.stamped else self._on_measurement,
-            operative=lambda n: n not in self.dead)
+            operative=lambda n: n not in self.dead,
+            batch=batch)
         topics = self.topics = self.sensors.topics
         if self.stamped:
             self.truth: dict[int, FieldData] = {}
@@ -164,15 +173,13 @@ class ObserverNode(ManagedNode):
         except ValueError as exc:  # validated inputs: should not happen
             self.get_logger().error(f"observer: step {k} failed: {exc}")
             return False
-        x, y = self.mesh.x_nodes, self.mesh.y_nodes
-        self.pub_est.publish(codecs.encode_field(x, y, out.estimate, stamp))
+        self.pub_est.publish(self._wire_field.encode(out.estimate, stamp))
         if self.pub_var is not None and out.covariance is not None:
-            self.pub_var.publish(codecs.encode_variance(x, y, local_covariance(out.covariance),
-                                                        stamp))
+            self.pub_var.publish(self._wire_var.encode(local_covariance(out.covariance), stamp))
         if out.error is not None:
-            self.pub_err.publish(codecs.encode_field(x, y, out.error, stamp))
-            self.pub_l2.publish(codecs.encode_l2(stamp, out.l2_error, out.estimate_norm,
-                                                 out.truth_norm))
+            self.pub_err.publish(self._wire_field.encode(out.error, stamp))
+            self.pub_l2.publish(self._wire_l2.encode(stamp, out.l2_error, out.estimate_norm,
+                                                     out.truth_norm))
         return True
 
     # ------------------------------------------------------------------ stamped intake

@@ -3,6 +3,10 @@
 Publishes, at every step k (stamp t_k = k dt, sim time): ``/clock``, each sensor's
 ``/<sensor>/measurement`` (one-point PointCloud2 at its pose, NaN when inoperative) and
 ``/<sensor>/odom``, and the true field ``/plant/field``. Subscribes ``/<sensor>/cmd_vel``.
+With ``readings`` batch (or both) every sensor's reading of the step goes out in one
+``/plant/readings`` instead of (or besides) the per-sensor measurements: hazard run's path,
+one message a step for the observer and the guidance (``intake`` batch) instead of one per
+sensor.
 
 * ``lockstep``: steps from t_k only once a command stamped t_k has come for every sensor (the
   guidance sends zero for an inoperative one, whose vehicle is stopped whatever it is sent), so
@@ -68,7 +72,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
 from hazard_core.plant import Plant
-from hazard_msgs_py import codecs, peers, qos, validate
+from hazard_msgs_py import codecs, peers, qos, validate, wire
 from hazard_msgs_py.lifecycle import ManagedNode
 from hazard_msgs_py.names import Topics
 from hazard_msgs_py.poses import FrameOffset, PoseHistory
@@ -129,12 +133,23 @@ class PlantNode(ManagedNode):
                                                event_callbacks=quiet_pub())
         self.pub_field = self.create_publisher(PointCloud2, rel(Topics.PLANT_FIELD), qos.FIELDS,
                                                event_callbacks=quiet_pub())
+        # readings per_sensor (the contract), batch (one plant/readings a step) or both
+        readings = str(settings["readings"])
         self.pub_meas = [self.create_publisher(PointCloud2, rel(Topics.measurement(n)),
                                                qos.LOCKSTEP, event_callbacks=quiet_pub())
-                         for n in self.names]
+                         for n in self.names] if readings != "batch" else []
+        self.pub_batch = self.create_publisher(
+            PointCloud2, rel(Topics.PLANT_READINGS), qos.LOCKSTEP,
+            event_callbacks=quiet_pub()) if readings != "per_sensor" else None
         self.pub_odom = [self.create_publisher(Odometry, rel(Topics.odom(n)), qos.LOCKSTEP,
                                                event_callbacks=quiet_pub())
                          for n in self.names] if not self.external else []
+        # the per-step messages pre-serialized (hazard_msgs_py.wire), static parts built once
+        self._wire_meas = wire.MeasurementWire()
+        self._wire_batch = wire.ReadingsWire(len(self.names))
+        self._wire_field = wire.FieldWire(self._x_nodes, self._y_nodes)
+        self._wire_clock = wire.ClockWire()
+        self._wire_odom = [wire.OdomWire(n) for n in self.names]
         # Latest command per sensor: (stamp ns, vx, vy); lockstep keeps them by stamp.
         self._latest: list[tuple[int, float, float] | None] = [None] * len(self.names)
         self._by_stamp: list[dict[int, tuple[float, float]]] = [{} for _ in self.names]
@@ -228,28 +243,30 @@ class PlantNode(ManagedNode):
 
     # ---------------------------------------------------------------- publishing
     def _publish(self) -> None:
-        """Step k's outputs. The lockstep inputs go first (measurements, then the field the
-        observer waits for), then /clock and odometry, which nobody in the cycle waits on."""
+        """Step k's outputs. The lockstep inputs go first (the readings, batched first, then
+        the field the observer waits for), then /clock and odometry, which nobody in the cycle
+        waits on."""
         k = self.core.k
         stamp = k * self.dt_ns
         if self.external:
             self._read_external(stamp)
         meas = self.core.measurements()
+        if self.pub_batch is not None:  # simulated vehicles only: no reading is withheld
+            self.pub_batch.publish(self._wire_batch.encode(meas.positions, meas.values, stamp))
         for i, pub in enumerate(self.pub_meas):
             x, y = meas.positions[i]
             if x != x:  # external vehicles: withheld (NaN position), nothing to publish
                 continue
-            pub.publish(codecs.encode_measurement(float(x), float(y), float(meas.values[i]),
-                                                  stamp))
-        self.pub_field.publish(codecs.encode_field(self._x_nodes, self._y_nodes,
-                                                   self.core.field(), stamp))
-        self.pub_clock.publish(codecs.encode_clock(stamp))
+            pub.publish(self._wire_meas.encode(float(x), float(y), float(meas.values[i]),
+                                               stamp))
+        self.pub_field.publish(self._wire_field.encode(self.core.field(), stamp))
+        self.pub_clock.publish(self._wire_clock.encode(stamp))
         if k % self.odom_every == 0 or k == self.steps:
             for i, pub in enumerate(self.pub_odom):
                 x, y = meas.positions[i]
                 vx, vy = meas.velocities[i]
-                pub.publish(codecs.encode_odom(self.names[i], float(x), float(y), float(vx),
-                                               float(vy), stamp))
+                pub.publish(self._wire_odom[i].encode(float(x), float(y), float(vx),
+                                                      float(vy), stamp))
         if k >= self.steps and not self.done:
             self.done = True
             if self.mode == "realtime":
