@@ -3,8 +3,9 @@
 
 The codec and the checks are tested without ROS against the per-sensor path they replace (the
 same Measurements, the same rejections, named by sensor); the node settings that go together;
-and the graph: ``hazard run`` with batched readings (its default) and with per-sensor ones
-both equal the in-process core, so the batch changes the messages, not the result.
+and the graph: ``hazard run`` with per-sensor readings equals the in-process core, as with
+batched ones (its default: tests/test_graph.py), so the batch changes the messages, not the
+result.
 """
 
 from __future__ import annotations
@@ -220,10 +221,11 @@ def test_settings_that_do_not_go_together_fail_naming_them(node: str, overrides:
 # ---------------------------------------------------------------------------------------------
 
 
+# batched readings are hazard run's default, which tests/test_graph.py checks against the core
 @pytest.mark.ros
-@pytest.mark.parametrize("readings", ["batch", "per-sensor"])
-def test_hazard_run_equals_the_core_with_batched_and_per_sensor_readings(
-        domain_id: int, launcher: Any, readings: str) -> None:
+def test_hazard_run_with_per_sensor_readings_equals_the_core(domain_id: int,
+                                                              launcher: Any) -> None:
+    readings = "per-sensor"
     from graph_helpers import hazard_executable, ros_env
     from hazard_core.study import run_policy
 

@@ -40,11 +40,14 @@ EXIT_CONFIG = 2
 EVENTS = p("executor", "events")
 
 
-@pytest.mark.parametrize("composed", [False, True], ids=["processes", "composed"])
-def test_a_run_on_the_events_executor_gives_the_core_result(
-        composed: bool, tmp_path: Path, domain_id: int, launcher: Launcher) -> None:
+# hazard run's default is events in separate processes: every other graph test runs that
+@pytest.mark.parametrize(("composed", "executor"), [(True, "events"), (False, "single")],
+                         ids=["composed", "single-processes"])
+def test_a_run_on_either_executor_gives_the_core_result(
+        composed: bool, executor: str, tmp_path: Path, domain_id: int,
+        launcher: Launcher) -> None:
     proc = launcher.start("hazard", [hazard_executable(), "run", "paper", "--policy", "binary",
-                                     "--duration", "1", "--json", "--executor", "events",
+                                     "--duration", "1", "--json", "--executor", executor,
                                      *(["--composed"] if composed else []),
                                      "--domain-id", str(domain_id), "--log-dir",
                                      str(tmp_path)], ros_env(domain_id))

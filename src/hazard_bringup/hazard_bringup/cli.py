@@ -459,8 +459,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     r.add_argument("--composed", action="store_true",
                    help="run the plant, observer and guidance in one process on one executor "
                    "(hazard_bringup.composed; same results, shorter cycle), not three")
-    r.add_argument("--executor", choices=EXECUTORS, default="single",
-                   help="the rclpy executor of every node process (node parameter executor)")
+    r.add_argument("--executor", choices=EXECUTORS, default="events",
+                   help="the rclpy executor of every node process (node parameter executor): "
+                   "events (default: rclpy's EventsExecutor, a third shorter cycle) or single "
+                   "(SingleThreadedExecutor, the nodes' own default under ros2 run)")
     r.add_argument("--json", action="store_true", help="print the JSON of hazard_core.study")
     r.add_argument("--log-dir", help="keep the nodes' logs here")
     r.add_argument("--plot", metavar="FILE.svg", help="also write mass and L2 error plots")
