@@ -52,6 +52,9 @@ from hazard_core.study import check_sampling, event_table, memory_budget, plot_p
 from hazard_msgs_py.names import Topics, validate_namespace
 from hazard_msgs_py.params import EXECUTORS
 
+CHILD_POLL_S = 0.05
+"""How often (wall s) the run loop looks for an exited node between the monitor's callbacks
+(each poll is a waitpid per child: at every callback it was 8 % of the monitor's CPU)."""
 GRAPH = ("graph", "hazard_bringup", "composed")
 """``--composed``: the three nodes in one process (hazard_bringup.composed)."""
 EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 1, 2, 130
@@ -171,7 +174,6 @@ def effective_scenario(args: argparse.Namespace, policy: str) -> Scenario:
 def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
              workdir: Path, show: bool) -> tuple[dict[str, Any], dict[str, float]]:
     """One policy through the graph; returns (run record, timing figures)."""
-    from rclpy.executors import SingleThreadedExecutor
 
     from hazard_bringup.monitor import RunMonitor
 
@@ -241,10 +243,12 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
     graph = NodeGraph(params, env, log_dir, nodes)
     monitor = RunMonitor(scn, namespace=ns, clock_topic=clock,
                          external=args.vehicles == "external", batch=batch)
-    executor = SingleThreadedExecutor()
+    from hazard_msgs_py.runtime import make_executor
+
+    executor = make_executor(args.executor)  # as the nodes': the monitor hears every step
     executor.add_node(monitor)
     t0 = time.monotonic()
-    last_progress, last_clock = t0, -1
+    last_progress, last_clock, last_poll = t0, -1, t0
     finished = False
     try:
         with _stops_deferred():
@@ -266,6 +270,10 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
             # spin_once, not spin_until_future_complete on a never-done Future: rclpy 7.1.6
             # adds a wake callback to that Future on every call (0.6 kB a step, for good)
             executor.spin_once(timeout_sec=0.1)
+            now = time.monotonic()
+            if now - last_poll < CHILD_POLL_S:  # a callback, not a second: no need to look
+                continue
+            last_poll = now
             dead = graph.failed()
             if dead is not None:
                 with _stops_deferred():
@@ -278,7 +286,6 @@ def run_once(scn: Scenario, policy: str, args: argparse.Namespace, domain: int,
                                 f"({describe_exit(dead.popen.returncode)}; log {dead.log})"
                                 + (f": {said[-1]}" if said else
                                    f"; its last output:\n{tail}" if tail else ""))
-            now = time.monotonic()
             if monitor.clock_ns != last_clock:
                 last_clock, last_progress = monitor.clock_ns, now
             elif now - last_progress > args.stall_timeout:
