@@ -3,13 +3,15 @@
 ``events`` is rclpy's experimental ``EventsExecutor``; its ``spin()`` never runs a callback in
 rclpy 7.1.5 (hazard_msgs_py.runtime.spin says why and how the nodes spin it instead). Here:
 
-* a lockstep run on it gives the core's result to 1e-9, in three processes and composed,
-  through the lifecycle transitions that ``hazard run`` drives;
+* a lockstep run gives the core's result to 1e-9 on it composed and on ``single`` in three
+  processes (on it in three processes: hazard run's default, every graph test), through the
+  lifecycle transitions that ``hazard run`` drives;
 * a bad value, or composed nodes that disagree, is one line naming the parameter and the
   allowed values, exit 2;
 * ``ros2 param`` keeps working: parameters are read and set over the parameter services of
   a node spinning on it;
-* SIGINT / SIGTERM stop it cleanly, the guidance's last words (a zero command) included.
+* SIGINT stops a plain node on it cleanly (the guidance's last words on it:
+  tests/test_guidance_safety.py, for both executors).
 """
 
 from __future__ import annotations
@@ -118,30 +120,6 @@ def test_parameters_over_services_on_the_events_executor(launcher: Launcher, pro
         type=ParameterType.PARAMETER_STRING, string_value="single"))])
     assert not call(put, req).results[0].successful  # read-only: chosen at start
     assert plant.running()
-
-
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_a_stopped_guidance_on_the_events_executor_sends_a_zero_command(
-        sig: signal.Signals, domain_id: int, launcher: Launcher, probe: Probe) -> None:
-    from test_guidance_safety import Feeder, _guidance, _scenario
-
-    feed = Feeder(probe, _scenario())
-    proc = _guidance(launcher, domain_id, EVENTS)
-    feed.connect(proc)
-    feed.step(0)
-    feed.wait_command(0, [proc])
-    first = feed.commands()
-    assert len(first) == 1 and (first[0][1], first[0][2]) != (0.0, 0.0), first
-    t0 = time.monotonic()
-    proc.popen.send_signal(sig)
-    probe.spin_until(lambda: len(feed.cmd.messages) >= 2, what="the zero command after "
-                     f"{sig.name}", status=probe.stamp_summary)
-    latency = time.monotonic() - t0
-    assert proc.wait(TIMEOUT) == 0, proc.output()[-2000:]
-    last = feed.cmd.messages[-1]
-    assert (last.twist.linear.x, last.twist.linear.y, last.twist.angular.z) == (0.0, 0.0, 0.0)
-    assert "Traceback" not in proc.stderr(), proc.stderr()
-    assert latency < 5.0, f"the zero came {latency:.2f} s after {sig.name}"
 
 
 def test_a_plain_node_on_the_events_executor_stops_on_sigint(domain_id: int,

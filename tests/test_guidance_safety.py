@@ -111,11 +111,13 @@ def _guidance(launcher: Launcher, domain: int, extra: Sequence[str] = ()) -> Nod
 # ---------------------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("executor", ["single", "events"])  # events: hazard run's default
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_a_stopped_guidance_sends_a_zero_command(sig: signal.Signals, domain_id: int,
-                                                 launcher: Launcher, probe: Probe) -> None:
+def test_a_stopped_guidance_sends_a_zero_command(sig: signal.Signals, executor: str,
+                                                 domain_id: int, launcher: Launcher,
+                                                 probe: Probe) -> None:
     feed = Feeder(probe, _scenario())
-    proc = _guidance(launcher, domain_id)
+    proc = _guidance(launcher, domain_id, p("executor", executor))
     feed.connect(proc)
     feed.step(0)
     feed.wait_command(0, [proc])
