@@ -123,7 +123,8 @@ NODE_SPECS: dict[str, tuple[Spec, ...]] = {
              0.0, math.inf),
         Spec("odom_every", "Publish odometry every N steps", "", 1, 1000000),
         Spec("min_clock_subscribers", "Start only once this many nodes subscribe /clock "
-             "(hazard run: 3, the observer, the guidance and its monitor)", "", 0, 1000),
+             "(hazard run: its monitor, the recorder with --record, and in realtime the "
+             "observer and the guidance)", "", 0, 1000),
         Spec("peer_timeout", "Lockstep: exit 1 when a sensor's command has not come for this "
              "long (0: wait for ever)", "s", 0.0, math.inf),
         Spec("wait_log_period", "Lockstep: while a command is missing, say so this often", "s",
