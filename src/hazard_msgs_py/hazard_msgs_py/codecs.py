@@ -313,6 +313,24 @@ def _grid_axis(nodes: npt.ArrayLike, what: str) -> FloatArray:
     return axis
 
 
+def _field_values(values: npt.ArrayLike, shape: tuple[int, int]) -> FloatArray:
+    """``values`` as float64 of the grid's (nx, ny) ``shape`` (encode_field, wire.FieldWire)."""
+    v: FloatArray = np.asarray(values, dtype=np.float64)
+    if v.shape != shape:
+        raise CodecError(f"values has shape {v.shape}, expected (nx, ny) = {shape} indexed "
+                         "[ix, iy]")
+    return v
+
+
+def _local_values(local: npt.ArrayLike, shape: tuple[int, int]) -> FloatArray:
+    """``local`` as float64 of shape (5, nx, ny) (encode_variance, wire.VarianceWire)."""
+    c: FloatArray = np.asarray(local, dtype=np.float64)
+    if c.shape != (5, *shape):
+        raise CodecError(f"local covariance has shape {c.shape}, expected (5, {shape[0]}, "
+                         f"{shape[1]})")
+    return c
+
+
 def encode_field(
     x_nodes: npt.ArrayLike,
     y_nodes: npt.ArrayLike,
@@ -340,11 +358,7 @@ def encode_field(
     """
     x = _grid_axis(x_nodes, "x_nodes")
     y = _grid_axis(y_nodes, "y_nodes")
-    v = np.asarray(values, dtype=np.float64)
-    if v.shape != (x.size, y.size):
-        raise CodecError(
-            f"values has shape {v.shape}, expected (nx, ny) = ({x.size}, {y.size}) indexed [ix, iy]"
-        )
+    v = _field_values(values, (x.size, y.size))
     points = np.empty((y.size, x.size, len(_CLOUD_FIELDS)), dtype="<f8")
     points[:, :, 0] = x[np.newaxis, :]
     points[:, :, 1] = y[:, np.newaxis]
@@ -412,10 +426,7 @@ def encode_variance(x_nodes: npt.ArrayLike, y_nodes: npt.ArrayLike, local: npt.A
     """
     x = _grid_axis(x_nodes, "x_nodes")
     y = _grid_axis(y_nodes, "y_nodes")
-    c = np.asarray(local, dtype=np.float64)
-    if c.shape != (5, x.size, y.size):
-        raise CodecError(f"local covariance has shape {c.shape}, expected (5, {x.size}, "
-                         f"{y.size})")
+    c = _local_values(local, (x.size, y.size))
     names = (*_CLOUD_FIELDS, *VARIANCE_FIELDS)
     points = np.empty((y.size, x.size, len(names)), dtype="<f8")
     points[:, :, 0] = x[np.newaxis, :]

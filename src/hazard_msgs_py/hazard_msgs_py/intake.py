@@ -172,9 +172,7 @@ class StampedReadings:
                                             f" s (more than the latency "
                                             f"{self.latency_ns / 1e9:g} s late)")
         if m.stamp_ns > now_ns + self.future_ns:
-            return Rejection(Reasons.FUTURE, f"stamp {m.stamp_ns / 1e9:.9g} s is more than "
-                                             f"{self.future_ns / 1e9:g} s after the clock "
-                                             f"({now_ns / 1e9:.9g} s)")
+            return _future(m.stamp_ns, now_ns, self.future_ns)
         box = self._open[i]
         if len(box) >= MAX_PER_SENSOR:
             box.popleft()
@@ -271,9 +269,7 @@ class LatestReadings:
                                             f"the last guidance step t = "
                                             f"{self.used_ns / 1e9:.9g} s")
         if m.stamp_ns > now_ns + self.future_ns:
-            return Rejection(Reasons.FUTURE, f"stamp {m.stamp_ns / 1e9:.9g} s is more than "
-                                             f"{self.future_ns / 1e9:g} s after the clock "
-                                             f"({now_ns / 1e9:.9g} s)")
+            return _future(m.stamp_ns, now_ns, self.future_ns)
         box = self._box[i]
         if box and m.stamp_ns < box[-1].stamp_ns:  # out of order: keep the box sorted
             items = sorted([*box, StampedReading(i, m.stamp_ns, m.x, m.y, m.value)],
@@ -311,6 +307,13 @@ class LatestReadings:
     @property
     def in_gap(self) -> set[str]:
         return self._gaps.in_gap
+
+
+def _future(stamp_ns: int, now_ns: int, future_ns: int) -> Rejection:
+    """A stamped reading more than ``future_ns`` after the node clock (both intakes' sinks)."""
+    return Rejection(Reasons.FUTURE, f"stamp {stamp_ns / 1e9:.9g} s is more than "
+                                     f"{future_ns / 1e9:g} s after the clock "
+                                     f"({now_ns / 1e9:.9g} s)")
 
 
 class SensorReadings:

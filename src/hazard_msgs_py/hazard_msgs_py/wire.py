@@ -31,7 +31,7 @@ import numpy as np
 import numpy.typing as npt
 
 from hazard_msgs_py import codecs
-from hazard_msgs_py.codecs import VARIANCE_FIELDS, FloatArray
+from hazard_msgs_py.codecs import VARIANCE_FIELDS
 from hazard_msgs_py.exceptions import CodecError
 from hazard_msgs_py.names import Frames
 
@@ -258,10 +258,7 @@ class FieldWire(_GridWire):
         Raises:
             CodecError: ``values`` does not have shape (nx, ny), or the stamp is invalid.
         """
-        v: FloatArray = np.asarray(values, dtype=np.float64)
-        if v.shape != self.shape:
-            raise CodecError(f"values has shape {v.shape}, expected (nx, ny) = {self.shape} "
-                             "indexed [ix, iy]")
+        v = codecs._field_values(values, self.shape)
         self._channels[0] = v
         return self._finish(bool(np.isfinite(v).all()), stamp_ns)
 
@@ -280,10 +277,7 @@ class VarianceWire(_GridWire):
         Raises:
             CodecError: ``local`` does not have shape (5, nx, ny), or the stamp is invalid.
         """
-        c: FloatArray = np.asarray(local, dtype=np.float64)
-        if c.shape != (5, *self.shape):
-            raise CodecError(f"local covariance has shape {c.shape}, expected (5, "
-                             f"{self.shape[0]}, {self.shape[1]})")
+        c = codecs._local_values(local, self.shape)
         self._channels[...] = c
         return self._finish(bool(np.isfinite(c).all()), stamp_ns)
 
