@@ -226,7 +226,11 @@ def _replay(bag: Bag, tmp: Path, domain: int, launcher: Launcher, probe: Probe,
     names = [s.name for s in scn.sensors]
     played = [Topics.PLANT_FIELD, *[Topics.measurement(n) for n in names]]
     waits = ["1", *[f"{Topics.measurement(n)}={len(nodes)}" for n in names]]
-    player = _play(launcher, domain, bag.file, ["--topics", *played,
+    # A quarter of the recorded pace: the lockstep recording runs at 2-3 ms a step, so played
+    # at its own pace the replayed nodes answer in a burst, and the probe, once it trails the
+    # observer's writer by more than its KEEP_LAST 100 history (qos.FIELDS), loses samples (a
+    # fresh-clone run heard 156 of 161 error fields)
+    player = _play(launcher, domain, bag.file, ["--topics", *played, "--rate", "0.25",
                                                 "--wait-for-subscribers", *waits])
     n = scn.time.steps + 1
     probe.spin_until(lambda: all(len(r.stamps) >= n for r in recs.values()), 90,
